@@ -4,13 +4,16 @@
 //! | module | what |
 //! |---|---|
 //! | [`record`] | in-process MCAP recorder in the rosbag2 convention (ICD, "Recordings (MCAP)") |
+//! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
 
 #![warn(missing_docs)]
 
+pub mod bus;
 pub mod error;
 pub mod record;
 
+pub use bus::{BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;
 pub use record::{ChannelId, McapRecorder, RecorderOptions, RecordingSummary, TopicSummary};

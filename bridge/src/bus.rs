@@ -1,0 +1,154 @@
+//! The contract between the twin and a network transport (ROS 2 over DDS, Zenoh).
+//!
+//! The simulation hands each serialised message (CDR with its 4-byte encapsulation header,
+//! exactly what goes into the MCAP recording) to every [`Transport`] it runs with, and polls
+//! each transport for the telecommands it received. A transport:
+//!
+//! - never blocks the caller in [`Transport::publish`]: it queues into a bounded buffer that a
+//!   named thread of its own drains onto the network, and when that buffer is full it drops the
+//!   message and counts the drop ([`TransportStats::dropped`]);
+//! - never grows memory without bound, whatever the subscribers do;
+//! - returns what it received in [`Transport::poll`], without blocking, as raw CDR: the node
+//!   decodes and validates it (a malformed payload is the node's to reject, with a reason);
+//! - answers service requests when the node calls [`Transport::respond`] with the token it got.
+//!
+//! Transports know the catalogue's topics ([`msgs::catalogue::TopicSpec`]: names, types, type
+//! hashes, QoS) but nothing of the physics.
+
+use msgs::catalogue::TopicSpec;
+
+/// Error of a transport. Carries the transport's own message; the libraries' error types stay
+/// out of the API.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The transport could not be set up (configuration file, participant, session, …).
+    #[error("{transport}: setup: {message}")]
+    Setup {
+        /// `"dds"` or `"zenoh"`.
+        transport: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+    /// A topic or service could not be declared.
+    #[error("{transport}: {topic}: {message}")]
+    Declare {
+        /// `"dds"` or `"zenoh"`.
+        transport: &'static str,
+        /// The ROS name of the topic or service.
+        topic: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// The transport's worker thread has stopped (its error, if it left one).
+    #[error("{transport}: worker stopped: {message}")]
+    Stopped {
+        /// `"dds"` or `"zenoh"`.
+        transport: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+    /// A reply token was used twice or is unknown.
+    #[error("{transport}: unknown reply token {token}")]
+    UnknownToken {
+        /// `"dds"` or `"zenoh"`.
+        transport: &'static str,
+        /// The token.
+        token: u64,
+    },
+}
+
+/// Identifies a pending service request; given back to [`Transport::respond`] exactly once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ReplyToken(pub u64);
+
+/// Something a transport received for the node.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Incoming {
+    /// A message on an input topic (`Direction::Subscribe` in the catalogue), e.g. a
+    /// `spacegrains_msgs/msg/DriveCommand` on `<ns>/drive/command`.
+    Message {
+        /// ROS name of the topic it arrived on.
+        topic: String,
+        /// CDR payload including the 4-byte encapsulation header.
+        cdr: Vec<u8>,
+        /// Wall-clock time of reception (ns since the Unix epoch).
+        received_unix_ns: i64,
+    },
+    /// A request of the `<ns>/drive/set` service (`spacegrains_msgs/srv/SetDrive`).
+    Request {
+        /// ROS name of the service.
+        service: String,
+        /// CDR payload of the request (`SetDrive_Request`), including the header.
+        cdr: Vec<u8>,
+        /// Pass to [`Transport::respond`] with the `SetDrive_Response`.
+        token: ReplyToken,
+        /// Wall-clock time of reception (ns since the Unix epoch).
+        received_unix_ns: i64,
+    },
+}
+
+/// Counters a transport keeps; the node reports them in its diagnostics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TransportStats {
+    /// Messages handed to [`Transport::publish`].
+    pub offered: u64,
+    /// Messages actually written to the network.
+    pub sent: u64,
+    /// Messages dropped because the outgoing buffer was full (back-pressure).
+    pub dropped: u64,
+    /// Messages and requests received.
+    pub received: u64,
+    /// Received payloads discarded by the transport itself (e.g. incoming buffer full).
+    pub discarded: u64,
+}
+
+/// A network transport of the twin. See the module documentation for the rules.
+pub trait Transport: Send {
+    /// Short name, `"dds"` or `"zenoh"`.
+    fn name(&self) -> &'static str;
+
+    /// Offers one message of `topic` with header stamp / source time `stamp_ns` (simulated
+    /// time, ns). Never blocks; a full buffer drops the message and counts it.
+    fn publish(&mut self, topic: &TopicSpec, stamp_ns: i64, cdr: &[u8]) -> Result<(), BusError>;
+
+    /// Moves everything received since the last call into `into`, without blocking.
+    fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError>;
+
+    /// Sends the response (CDR with header) to a service request.
+    fn respond(&mut self, token: ReplyToken, response_cdr: &[u8]) -> Result<(), BusError>;
+
+    /// Counters so far.
+    fn stats(&self) -> TransportStats;
+
+    /// Flushes what is queued (waiting at most `timeout`) and closes the transport.
+    fn shutdown(&mut self, timeout: std::time::Duration) -> Result<TransportStats, BusError>;
+}
+
+/// One message heard on the bus by a [`Listener`] (the `bridge record` side).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Heard {
+    /// ROS name of the topic.
+    pub topic: String,
+    /// ROS type, `pkg/msg/Type`.
+    pub ros_type: String,
+    /// CDR payload including the 4-byte encapsulation header.
+    pub cdr: Vec<u8>,
+    /// Wall-clock time of reception (ns since the Unix epoch).
+    pub received_unix_ns: i64,
+    /// Source time stamp if the transport carries one (DDS source timestamp, rmw_zenoh
+    /// attachment), ns.
+    pub source_ns: Option<i64>,
+}
+
+/// Subscribes to topics on the bus and hands what it hears to the recorder.
+pub trait Listener: Send {
+    /// Short name, `"dds"` or `"zenoh"`.
+    fn name(&self) -> &'static str;
+
+    /// Moves everything heard since the last call into `into`, waiting at most `timeout` for
+    /// the first message.
+    fn recv(&mut self, into: &mut Vec<Heard>, timeout: std::time::Duration) -> Result<(), BusError>;
+
+    /// Messages the listener had to discard (its buffer was full).
+    fn discarded(&self) -> u64;
+}

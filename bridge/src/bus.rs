@@ -57,6 +57,46 @@ pub enum BusError {
     },
 }
 
+/// What every transport of one twin shares: ROS domain, node identity, buffer sizes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BusConfig {
+    /// ROS domain (`ROS_DOMAIN_ID`, default 0): DDS domain and first chunk of Zenoh keys.
+    pub domain_id: u32,
+    /// Node name, e.g. `spacegrains_twin` (several twins on one network differ by name or
+    /// namespace).
+    pub node_name: String,
+    /// Namespace of the node and of the catalogue's topics, e.g. `/spacegrains`.
+    pub namespace: String,
+    /// Depth of each bounded outgoing buffer (messages); beyond it messages are dropped and
+    /// counted.
+    pub queue_depth: usize,
+}
+
+impl BusConfig {
+    /// Domain from `ROS_DOMAIN_ID` (0 when unset; an unparsable or out-of-range value is an
+    /// error naming it), the given node name and namespace, 4096-message buffers.
+    pub fn from_env(node_name: &str, namespace: &str) -> Result<Self, BusError> {
+        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u32>() {
+                Ok(d) if d <= 232 => d,
+                _ => {
+                    return Err(BusError::Setup {
+                        transport: "bus",
+                        message: format!("ROS_DOMAIN_ID={v:?}: expected an integer 0..=232"),
+                    })
+                }
+            },
+            _ => 0,
+        };
+        Ok(BusConfig {
+            domain_id,
+            node_name: node_name.to_string(),
+            namespace: namespace.to_string(),
+            queue_depth: 4096,
+        })
+    }
+}
+
 /// Identifies a pending service request; given back to [`Transport::respond`] exactly once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ReplyToken(pub u64);

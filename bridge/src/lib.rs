@@ -14,6 +14,6 @@ pub mod bus;
 pub mod error;
 pub mod record;
 
-pub use bus::{BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
+pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;
 pub use record::{ChannelId, McapRecorder, RecorderOptions, RecordingSummary, TopicSummary};

@@ -5,12 +5,15 @@
 //! |---|---|
 //! | [`record`] | in-process MCAP recorder in the rosbag2 convention (ICD, "Recordings (MCAP)") |
 //! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
+//! | `dds` | ROS 2 over DDS: `DdsTransport`, `DdsListener` (feature `dds`) |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
 
 #![warn(missing_docs)]
 
 pub mod bus;
+#[cfg(feature = "dds")]
+pub mod dds;
 pub mod error;
 pub mod record;
 

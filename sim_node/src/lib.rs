@@ -2,10 +2,13 @@
 //!
 //! * [`engine`]: the soft-sphere granular molecular-dynamics engine (PHYSICS.md §1–2).
 //! * [`diagnostics`]: the thesis's observables and analytic models (PHYSICS.md §4–5).
+//! * [`bus`]: the node on a ROS 2 bus: outputs fanned out to MCAP and transports, drive
+//!   commands from the bus, real-time pacing.
 //!
 //! The engine knows nothing of ROS or of any transport: it is driven by plain
 //! Rust calls and exposes plain Rust data.
 
+pub mod bus;
 pub mod diagnostics;
 pub mod engine;
 pub mod instrument;

@@ -11,6 +11,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
+use sim_node::bus::{Fanout, Pace, Pacer, PacingState, BUS_CHUNK_S};
 use sim_node::engine::{Fidelity, SoftSphereEngine};
 use sim_node::instrument::camera::CameraConfig;
 use sim_node::instrument::drive::{DriveCommand, PistonSel};
@@ -18,6 +19,8 @@ use sim_node::instrument::gravity::GravityProfile;
 use sim_node::instrument::twin::{Instrument, InstrumentConfig};
 use sim_node::protocol::{self, Observation, Protocol};
 use sim_node::record::{McapSink, ProtocolEventOut, RunReport};
+
+mod sim_node_bus;
 
 /// The SpaceGrains digital twin.
 #[derive(Parser, Debug)]
@@ -48,12 +51,45 @@ enum Command {
         /// Worker threads (results are identical whatever the number).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        #[command(flatten)]
+        bus: BusArgs,
     },
     /// Parse and validate a protocol without running it.
     Check {
         /// Protocol file.
         protocol: PathBuf,
     },
+}
+
+/// The bus options of `run` (docs/ICD.md "DDS", "Commands and pacing").
+#[derive(clap::Args, Debug, Clone)]
+struct BusArgs {
+    /// Also publish on ROS 2 over DDS (domain from ROS_DOMAIN_ID, default 0) and take drive
+    /// commands from `<ns>/drive/command` and the `<ns>/drive/set` service.
+    #[arg(long)]
+    ros2: bool,
+    /// Also publish over Zenoh (rmw_zenoh key convention) with this Zenoh configuration file.
+    #[arg(long, value_name = "CONFIG")]
+    zenoh: Option<PathBuf>,
+    /// ROS node name.
+    #[arg(long, default_value = "spacegrains_twin")]
+    node_name: String,
+    /// Namespace of the node and of its topics (`/clock` and `/diagnostics` stay global).
+    #[arg(long, default_value = msgs::catalogue::DEFAULT_NAMESPACE)]
+    namespace: String,
+    /// max: as fast as the engine runs; realtime: simulated time never runs ahead of the wall
+    /// clock (lag and real-time factor in /diagnostics). Default: realtime with --ros2 or
+    /// --zenoh, max without a bus.
+    #[arg(long, value_parser = parse_pace)]
+    pace: Option<Pace>,
+}
+
+fn parse_pace(s: &str) -> Result<Pace, String> {
+    match s {
+        "max" => Ok(Pace::Max),
+        "realtime" => Ok(Pace::Realtime),
+        other => Err(format!("unknown pace '{other}': max or realtime")),
+    }
 }
 
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
@@ -77,8 +113,8 @@ fn main() {
                 2
             }
         },
-        Command::Run { protocol, out, seed, fidelity, threads } => {
-            match run(protocol, out, seed, fidelity, threads) {
+        Command::Run { protocol, out, seed, fidelity, threads, bus } => {
+            match run(protocol, out, seed, fidelity, threads, bus) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -96,6 +132,7 @@ fn run(
     seed: Option<u64>,
     fidelity: Option<Fidelity>,
     threads: usize,
+    bus: BusArgs,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
     let cfg = proto.sim_config(fidelity, seed)?;
@@ -131,7 +168,9 @@ fn run(
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
     let mcap_path = out.join(format!("{stem}.mcap"));
-    let catalogue = Catalogue::default();
+    let catalogue = Catalogue::new(&bus.namespace).context("--namespace")?;
+    let on_bus = bus.ros2 || bus.zenoh.is_some();
+    let pace = bus.pace.unwrap_or(if on_bus { Pace::Realtime } else { Pace::Max });
     // Register the topics that have a source in this run (walls with a sensor, cameras if on).
     let sensor_walls: Vec<String> = icfg.force.walls.clone();
     let cameras_on = icfg.cameras.is_some();
@@ -145,12 +184,16 @@ fn run(
             TopicKey::CameraImage(_) | TopicKey::CameraInfo(_) => cameras_on,
             _ => true,
         })
+        // Commands received from the bus are recorded too.
+        .chain(on_bus.then_some(TopicKey::DriveCommand))
         .collect();
     let options = bridge::RecorderOptions {
         chunk_size_bytes: u64::from(rec.chunk_size_kib.max(1)) * 1024,
         ..bridge::RecorderOptions::default()
     };
-    let mut sink = McapSink::create(&mcap_path, catalogue, &keys, options)?;
+    let transports = sim_node_bus::open_transports(&bus, &catalogue)?;
+    let mut sink =
+        Fanout::new(McapSink::create(&mcap_path, catalogue.clone(), &keys, options)?, transports, catalogue);
     let mut meta = BTreeMap::new();
     meta.insert("protocol".into(), proto.name().to_string());
     meta.insert("protocol_file".into(), path.display().to_string());
@@ -158,7 +201,8 @@ fn run(
     meta.insert("engine".into(), "dem".into());
     meta.insert("fidelity".into(), fid.into());
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
-    sink.metadata("spacegrains", meta)?;
+    meta.insert("pace".into(), pace.name().into());
+    sink.mcap.metadata("spacegrains", meta)?;
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -175,11 +219,18 @@ fn run(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut progress = (0u64, 0.0f64);
+    let mut pacing = PacingState::default();
     let result: Result<(Instrument, bool), anyhow::Error> = pool.install(|| {
         let mut inst = Instrument::new(engine, icfg, Some((Box::new(g_topic), Box::new(g_engine))), seed)?;
         let commands = proto.schedule().commands.clone();
         let mut next_cmd = 0;
-        let chunk = (duration / 200.0).clamp(1e-4, 0.05);
+        // On a bus, chunks end on whole milliseconds of simulated time: the points where the
+        // bus is polled and received commands take effect.
+        let chunk = if on_bus { BUS_CHUNK_S } else { (duration / 200.0).clamp(1e-4, 0.05) };
+        let mut pacer = Pacer::new(pace, inst.time_s());
+        if on_bus || pace == Pace::Realtime {
+            sink.pacing = Some((pace, pacer.state));
+        }
         let mut interrupted = false;
         let dt = inst.engine().dt_s();
         let to_step = |t: f64| (t / dt).round().max(0.0) as u64;
@@ -212,16 +263,33 @@ fn run(
                 })?;
                 next_cmd += 1;
             }
-            let next_t =
-                commands.get(next_cmd).map_or(duration, |c| c.t_s).min(inst.time_s() + chunk).min(duration);
+            sim_node::bus::service_commands(&mut inst, &mut sink)?;
+            let chunk_end = if on_bus {
+                ((inst.time_s() / chunk + 1e-6).floor() + 1.0) * chunk
+            } else {
+                inst.time_s() + chunk
+            };
+            let next_t = commands.get(next_cmd).map_or(duration, |c| c.t_s).min(chunk_end).min(duration);
             // Always advance at least one step (a target within half a step rounds to now).
             let next_t = next_t.max(inst.time_s() + dt);
             inst.run_until(next_t, &mut sink)?;
             let sim = inst.time_s();
             progress = (inst.engine().step_index(), sim);
+            pacer.after_chunk(sim);
+            pacing = pacer.state;
+            if sink.pacing.is_some() {
+                sink.pacing = Some((pace, pacing));
+            }
             let rtf = sim / t_wall.elapsed().as_secs_f64().max(1e-9);
             bar.set_position((1000.0 * sim / duration) as u64);
-            bar.set_message(format!("t = {sim:.3}/{duration:.3} s  RTF {rtf:.2e}"));
+            if pace == Pace::Realtime {
+                bar.set_message(format!(
+                    "t = {sim:.3}/{duration:.3} s  RTF {rtf:.2e}  lag {:.2} s",
+                    pacing.lag_s
+                ));
+            } else {
+                bar.set_message(format!("t = {sim:.3}/{duration:.3} s  RTF {rtf:.2e}"));
+            }
             if stop.load(Ordering::SeqCst) {
                 interrupted = true;
                 break;
@@ -236,6 +304,7 @@ fn run(
         Err(e) => (Some(format!("{e:#}")), false, progress.0, progress.1),
     };
     let observations: Vec<Observation> = sink
+        .mcap
         .science
         .iter()
         .map(|s| Observation {
@@ -260,7 +329,11 @@ fn run(
     }
     // Finish the file whatever happened; after a write error (disk full) the recorder has
     // already stopped, and the error that stopped the run is the one to report.
-    let summary = match sink.finish() {
+    let (transport_report, bus_error) = sink.shutdown(std::time::Duration::from_secs(2));
+    if let Some(e) = &bus_error {
+        eprintln!("warning: closing the bus: {e}");
+    }
+    let summary = match sink.mcap.finish() {
         Ok(s) => Some(s),
         Err(e) => {
             if error.is_none() {
@@ -271,8 +344,12 @@ fn run(
         }
     };
     let passed = error.is_none() && !interrupted && outcomes.iter().all(|o| o.passed);
-    let final_regime =
-        sink.science.last().and_then(|s| s.regime).map_or("unknown".to_string(), |r| r.name().to_string());
+    let final_regime = sink
+        .mcap
+        .science
+        .last()
+        .and_then(|s| s.regime)
+        .map_or("unknown".to_string(), |r| r.name().to_string());
     let report = RunReport {
         protocol: proto.name().to_string(),
         seed,
@@ -286,9 +363,20 @@ fn run(
         final_regime: final_regime.clone(),
         checks: outcomes.iter().map(|o| serde_json::to_value(o).unwrap_or_default()).collect(),
         passed,
-        messages: sink.counts.clone(),
+        messages: sink.mcap.counts.clone(),
         recording: mcap_path.display().to_string(),
         error: error.clone(),
+        pacing: (on_bus || pace == Pace::Realtime).then(|| {
+            serde_json::json!({
+                "pace": pace.name(),
+                "real_time_factor": pacing.real_time_factor,
+                "final_lag_s": pacing.lag_s,
+                "max_lag_s": pacing.max_lag_s,
+                "commands_received": sink.commands_received,
+                "commands_rejected": sink.commands_rejected,
+            })
+        }),
+        transports: transport_report.clone(),
     };
     let report_path = out.join(format!("{stem}.json"));
     if let Err(e) = std::fs::write(&report_path, serde_json::to_string_pretty(&report)?) {
@@ -319,6 +407,22 @@ fn run(
             "recording  {} (stopped early: readable up to its last complete chunk)",
             mcap_path.display()
         ),
+    }
+    for (name, t) in &transport_report {
+        println!(
+            "bus        {name}: {} offered, {} sent, {} dropped, {} received",
+            t["offered"], t["sent"], t["dropped"], t["received"]
+        );
+    }
+    if on_bus || pace == Pace::Realtime {
+        println!(
+            "pace       {}: lag {:.2} s at the end (max {:.2} s), {} commands ({} rejected)",
+            pace.name(),
+            pacing.lag_s,
+            pacing.max_lag_s,
+            sink.commands_received,
+            sink.commands_rejected
+        );
     }
     println!("report     {}", report_path.display());
     if let Some(e) = error {

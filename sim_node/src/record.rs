@@ -255,6 +255,18 @@ pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
     Ok(v)
 }
 
+/// Encodes a protocol event as `spacegrains_msgs/msg/ProtocolEvent` CDR.
+pub fn encode_protocol_event(ev: &ProtocolEventOut) -> Result<Vec<u8>> {
+    let msg = ProtocolEvent {
+        header: header(ev.t_s, "cell"),
+        kind: ev.kind,
+        step_index: ev.step_index,
+        step_name: ev.step_name.clone(),
+        text: ev.text.clone(),
+    };
+    Ok(msgs::encode_cdr(&msg)?)
+}
+
 /// Records the instrument's outputs into an MCAP file.
 pub struct McapSink {
     rec: Option<McapRecorder>,
@@ -319,15 +331,14 @@ impl McapSink {
 
     /// Writes a protocol event.
     pub fn protocol_event(&mut self, ev: &ProtocolEventOut) -> Result<()> {
-        let msg = ProtocolEvent {
-            header: header(ev.t_s, "cell"),
-            kind: ev.kind,
-            step_index: ev.step_index,
-            step_name: ev.step_name.clone(),
-            text: ev.text.clone(),
-        };
-        let bytes = msgs::encode_cdr(&msg)?;
+        let bytes = encode_protocol_event(ev)?;
         self.write(TopicKey::ProtocolEvents, ev.t_s, &bytes)
+    }
+
+    /// Writes one already-encoded message of `key` at simulated time `t_s` (a topic without a
+    /// channel in this recording is skipped).
+    pub fn write_key(&mut self, key: TopicKey, t_s: f64, bytes: &[u8]) -> Result<()> {
+        self.write(key, t_s, bytes)
     }
 
     fn write(&mut self, key: TopicKey, t_s: f64, bytes: &[u8]) -> Result<()> {
@@ -398,4 +409,10 @@ pub struct RunReport {
     pub recording: String,
     /// Error that stopped the run, if any.
     pub error: Option<String>,
+    /// Pace (`max` or `realtime`) and figures against the wall clock, when on a bus or paced.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pacing: Option<serde_json::Value>,
+    /// Counters per transport (`dds`, `zenoh`): offered, sent, dropped, received, discarded.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub transports: BTreeMap<String, serde_json::Value>,
 }

@@ -1,0 +1,760 @@
+//! ROS 2 over DDS (feature `dds`): the twin as a ROS 2 node on RustDDS, through ros2-client.
+//!
+//! [`DdsTransport`] publishes every published topic of the catalogue with its QoS, subscribes
+//! to `<ns>/drive/command` and serves `<ns>/drive/set` (`spacegrains_msgs/srv/SetDrive`);
+//! [`DdsListener`] subscribes to every topic the twin publishes (and to the drive commands) for
+//! `bridge record`.
+//!
+//! Payloads are passed through as they are: the node's CDR bytes (after the 4-byte
+//! encapsulation header, which DDS carries itself) go onto the wire unchanged, and what arrives
+//! is handed back with a `CDR_LE` header. No message is re-encoded, so the transport needs no
+//! knowledge of the types beyond their names.
+//!
+//! Threads: one named worker (`dds-<node>`) owns the ROS 2 node, its publishers, subscription
+//! and service server. [`Transport::publish`] only queues into a bounded channel
+//! ([`BusConfig::queue_depth`]) and counts a drop when it is full. The ros2-client spinner is
+//! not run: it would subscribe to `/clock` as `builtin_interfaces/Time`, while the twin is the
+//! `/clock` source as `rosgraph_msgs/Clock`.
+//!
+//! Service mapping: how the request id travels (ros2-client's [`ServiceMapping`]) depends on
+//! the client's rmw. `SPACEGRAINS_DDS_SERVICE_MAPPING` = `enhanced` (default; rmw_fastrtps,
+//! the Jazzy default), `cyclone` (rmw_cyclonedds) or `basic`.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use msgs::catalogue::{Catalogue, Direction, TopicKey, TopicSpec};
+use ros2_client::dds::{Context, ContextOptions, Node, Publisher, Server, ServiceMapping, Subscription};
+use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId, ServiceTypeName};
+use serde::de::{SeqAccess, Visitor};
+use serde::ser::SerializeTuple;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
+
+const NAME: &str = "dds";
+
+/// Largest payload accepted from the network (bytes); a longer one is truncated to this and
+/// will fail to decode in the node.
+const MAX_PAYLOAD_BYTES: usize = 64 << 20;
+
+/// A CDR payload without its encapsulation header, (de)serialised byte for byte: serde's
+/// tuple of `u8` writes no length and no padding, so the bytes on the wire are exactly these.
+/// On the way in it takes every byte of the payload that DDS hands over.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+struct RawCdr(Vec<u8>);
+
+impl RawCdr {
+    /// The payload with a `CDR_LE` encapsulation header in front, as the node wants it.
+    fn with_header(&self) -> Vec<u8> {
+        let mut v = Vec::with_capacity(self.0.len() + 4);
+        v.extend_from_slice(&msgs::CDR_LE_HEADER);
+        v.extend_from_slice(&self.0);
+        v
+    }
+}
+
+impl Serialize for RawCdr {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut t = serializer.serialize_tuple(self.0.len())?;
+        for b in &self.0 {
+            t.serialize_element(b)?;
+        }
+        t.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for RawCdr {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct AllBytes;
+        impl<'de> Visitor<'de> for AllBytes {
+            type Value = RawCdr;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("the bytes of a CDR payload")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<RawCdr, A::Error> {
+                let mut out = Vec::new();
+                // The CDR deserializer reports the end of its input as an error: that error
+                // is where the payload ends.
+                while out.len() < MAX_PAYLOAD_BYTES {
+                    match seq.next_element::<u8>() {
+                        Ok(Some(b)) => out.push(b),
+                        Ok(None) | Err(_) => break,
+                    }
+                }
+                Ok(RawCdr(out))
+            }
+        }
+        deserializer.deserialize_tuple(MAX_PAYLOAD_BYTES, AllBytes)
+    }
+}
+
+impl ros2_client::Message for RawCdr {}
+
+/// Strips and checks the `CDR_LE` header of a payload from the node.
+fn payload(cdr: &[u8], topic: &str) -> Result<RawCdr, BusError> {
+    match cdr.split_first_chunk::<4>() {
+        Some((h, rest)) if h[..2] == msgs::CDR_LE_HEADER[..2] => Ok(RawCdr(rest.to_vec())),
+        _ => Err(BusError::Declare {
+            transport: NAME,
+            topic: topic.to_string(),
+            message: format!(
+                "payload of {} bytes does not start with the CDR_LE header 00 01 00 00",
+                cdr.len()
+            ),
+        }),
+    }
+}
+
+fn unix_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+fn setup_err(message: impl std::fmt::Display) -> BusError {
+    BusError::Setup { transport: NAME, message: message.to_string() }
+}
+
+fn declare_err(topic: &str, message: impl std::fmt::Display) -> BusError {
+    BusError::Declare { transport: NAME, topic: topic.to_string(), message: message.to_string() }
+}
+
+/// The catalogue's QoS as ros2-client's. A full reliable send window waits at most 20 ms (in
+/// the worker, never in the caller).
+fn qos(q: &msgs::QosProfile) -> ros2_client::QosProfile {
+    use ros2_client::qos::{Durability as D, History as H, Liveliness, Reliability as R, WhenFull};
+    ros2_client::QosProfile {
+        reliability: match q.reliability {
+            msgs::Reliability::Reliable => {
+                R::Reliable { when_full: WhenFull::Wait(Duration::from_millis(20)) }
+            }
+            msgs::Reliability::BestEffort => R::BestEffort,
+        },
+        durability: match q.durability {
+            msgs::Durability::Volatile => D::Volatile,
+            msgs::Durability::TransientLocal => D::TransientLocal,
+        },
+        history: match q.history {
+            msgs::History::KeepLast(n) => H::KeepLast { depth: n as usize },
+            msgs::History::KeepAll => H::KeepAll,
+        },
+        deadline: None,
+        lifespan: None,
+        liveliness: Liveliness::Automatic,
+        liveliness_lease: None,
+    }
+}
+
+/// `pkg/msg/Type` → ros2-client's type name (DDS name `pkg::msg::dds_::Type_`).
+fn message_type(spec: &TopicSpec) -> Result<MessageTypeName, BusError> {
+    let mut parts = spec.ros_type.split('/');
+    match (parts.next(), parts.next(), parts.next(), parts.next()) {
+        (Some(pkg), Some("msg"), Some(ty), None) => Ok(MessageTypeName::new(pkg, ty)),
+        _ => Err(declare_err(&spec.name, format!("type {:?} is not pkg/msg/Type", spec.ros_type))),
+    }
+}
+
+fn service_type(spec: &TopicSpec) -> Result<ServiceTypeName, BusError> {
+    let mut parts = spec.ros_type.split('/');
+    match (parts.next(), parts.next(), parts.next(), parts.next()) {
+        (Some(pkg), Some("srv"), Some(ty), None) => Ok(ServiceTypeName::new(pkg, ty)),
+        _ => Err(declare_err(&spec.name, format!("type {:?} is not pkg/srv/Type", spec.ros_type))),
+    }
+}
+
+/// The service mapping from `SPACEGRAINS_DDS_SERVICE_MAPPING` (see the module documentation).
+pub fn service_mapping_from_env() -> Result<ServiceMapping, BusError> {
+    match std::env::var("SPACEGRAINS_DDS_SERVICE_MAPPING").as_deref() {
+        Err(_) | Ok("") | Ok("enhanced") => Ok(ServiceMapping::Enhanced),
+        Ok("cyclone") => Ok(ServiceMapping::Cyclone),
+        Ok("basic") => Ok(ServiceMapping::Basic),
+        Ok(other) => Err(setup_err(format!(
+            "SPACEGRAINS_DDS_SERVICE_MAPPING={other:?}: expected enhanced, cyclone or basic"
+        ))),
+    }
+}
+
+fn open_node(cfg: &BusConfig) -> Result<(Context, Node), BusError> {
+    let domain = u16::try_from(cfg.domain_id)
+        .ok()
+        .filter(|d| *d <= 232)
+        .ok_or_else(|| setup_err(format!("domain {} is outside 0..=232", cfg.domain_id)))?;
+    let ctx = Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|e| setup_err(format!("DDS participant on domain {domain}: {e:?}")))?;
+    let name = NodeName::new(&cfg.namespace, &cfg.node_name).map_err(|e| {
+        setup_err(format!("node name {:?} in namespace {:?}: {e:?}", cfg.node_name, cfg.namespace))
+    })?;
+    let options = NodeOptions::new().enable_rosout(false).start_parameter_services(false);
+    let node = ctx.new_node(name, options).map_err(|e| setup_err(format!("node: {e:?}")))?;
+    Ok((ctx, node))
+}
+
+fn ros_name(spec: &TopicSpec) -> Result<Name, BusError> {
+    Name::parse(&spec.name).map_err(|e| declare_err(&spec.name, format!("ROS name: {e:?}")))
+}
+
+fn create_publisher(node: &mut Node, spec: &TopicSpec) -> Result<Publisher<RawCdr>, BusError> {
+    let q = qos(&spec.qos);
+    let topic = node
+        .create_topic(&ros_name(spec)?, message_type(spec)?, &q)
+        .map_err(|e| declare_err(&spec.name, format!("{e:?}")))?;
+    node.create_publisher::<RawCdr>(&topic, Some(q)).map_err(|e| declare_err(&spec.name, format!("{e:?}")))
+}
+
+/// A subscription with the entry's QoS; `min_depth` deepens a keep-last history (a reader's
+/// depth is local and does not affect matching), so that a burst of commands is not
+/// overwritten before the worker takes it.
+fn create_subscription(
+    node: &mut Node,
+    spec: &TopicSpec,
+    min_depth: usize,
+) -> Result<Subscription<RawCdr>, BusError> {
+    let mut q = qos(&spec.qos);
+    if let ros2_client::qos::History::KeepLast { depth } = &mut q.history {
+        *depth = (*depth).max(min_depth);
+    }
+    let topic = node
+        .create_topic(&ros_name(spec)?, message_type(spec)?, &q)
+        .map_err(|e| declare_err(&spec.name, format!("{e:?}")))?;
+    node.create_subscription::<RawCdr>(&topic, Some(q)).map_err(|e| declare_err(&spec.name, format!("{e:?}")))
+}
+
+#[derive(Default)]
+struct Counters {
+    offered: AtomicU64,
+    sent: AtomicU64,
+    dropped: AtomicU64,
+    received: AtomicU64,
+    discarded: AtomicU64,
+}
+
+impl Counters {
+    fn snapshot(&self) -> TransportStats {
+        TransportStats {
+            offered: self.offered.load(Ordering::Relaxed),
+            sent: self.sent.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+            received: self.received.load(Ordering::Relaxed),
+            discarded: self.discarded.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// What the caller hands the worker.
+enum Outgoing {
+    /// Publish on the topic with this index of the publisher table.
+    Publish { index: usize, payload: RawCdr },
+}
+
+enum Control {
+    Respond { token: u64, payload: RawCdr },
+}
+
+/// The twin as a ROS 2 node over DDS. See the module documentation.
+pub struct DdsTransport {
+    outgoing: Option<SyncSender<Outgoing>>,
+    control: Sender<Control>,
+    incoming: Receiver<Incoming>,
+    counters: Arc<Counters>,
+    index: HashMap<TopicKey, usize>,
+    pending: HashSet<u64>,
+    worker: Option<JoinHandle<Result<(), BusError>>>,
+}
+
+impl std::fmt::Debug for DdsTransport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DdsTransport").field("stats", &self.counters.snapshot()).finish_non_exhaustive()
+    }
+}
+
+struct Worker {
+    // Kept alive for the node's lifetime.
+    _ctx: Context,
+    _node: Node,
+    publishers: Vec<(String, Publisher<RawCdr>)>,
+    commands: Option<(String, Subscription<RawCdr>)>,
+    server: Option<(String, Server<RawCdr, RawCdr>)>,
+    replies: HashMap<u64, RmwRequestId>,
+    next_token: u64,
+}
+
+impl DdsTransport {
+    /// Opens the node `cfg.node_name` in `cfg.namespace` on domain `cfg.domain_id`, declares
+    /// every entry of `catalogue` and starts the worker thread.
+    ///
+    /// # Errors
+    /// [`BusError::Setup`] (participant, node name, `SPACEGRAINS_DDS_SERVICE_MAPPING`),
+    /// [`BusError::Declare`] (a topic or the service).
+    pub fn open(cfg: &BusConfig, catalogue: &Catalogue) -> Result<DdsTransport, BusError> {
+        let mapping = service_mapping_from_env()?;
+        let depth = cfg.queue_depth.max(1);
+        let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(depth);
+        let (ctl_tx, ctl_rx) = mpsc::channel::<Control>();
+        let (in_tx, in_rx) = mpsc::sync_channel::<Incoming>(depth);
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<HashMap<TopicKey, usize>, BusError>>();
+        let counters = Arc::new(Counters::default());
+        let cfg2 = cfg.clone();
+        let cat = catalogue.clone();
+        let c2 = counters.clone();
+        let worker = std::thread::Builder::new()
+            .name(format!("dds-{}", cfg.node_name))
+            .spawn(move || -> Result<(), BusError> {
+                let setup = (|| -> Result<(Worker, HashMap<TopicKey, usize>), BusError> {
+                    let (ctx, mut node) = open_node(&cfg2)?;
+                    let mut publishers = Vec::new();
+                    let mut index = HashMap::new();
+                    for spec in cat.by_direction(Direction::Published) {
+                        index.insert(spec.key, publishers.len());
+                        publishers.push((spec.name.clone(), create_publisher(&mut node, spec)?));
+                    }
+                    let commands = match cat.get(TopicKey::DriveCommand) {
+                        Some(spec) => Some((spec.name.clone(), create_subscription(&mut node, spec, depth)?)),
+                        None => None,
+                    };
+                    let server = match cat.get(TopicKey::DriveSet) {
+                        Some(spec) => {
+                            let q = qos(&spec.qos);
+                            let s = node
+                                .create_server::<RawCdr, RawCdr>(
+                                    mapping,
+                                    &ros_name(spec)?,
+                                    &service_type(spec)?,
+                                    q.clone(),
+                                    q,
+                                )
+                                .map_err(|e| declare_err(&spec.name, format!("{e:?}")))?;
+                            Some((spec.name.clone(), s))
+                        }
+                        None => None,
+                    };
+                    let w = Worker {
+                        _ctx: ctx,
+                        _node: node,
+                        publishers,
+                        commands,
+                        server,
+                        replies: HashMap::new(),
+                        next_token: 1,
+                    };
+                    Ok((w, index))
+                })();
+                let mut w = match setup {
+                    Ok((w, index)) => {
+                        let _ = ready_tx.send(Ok(index));
+                        w
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(setup_err(&e)));
+                        return Err(e);
+                    }
+                };
+                w.run(&out_rx, &ctl_rx, &in_tx, &c2)
+            })
+            .map_err(|e| setup_err(format!("starting the worker thread: {e}")))?;
+        let index = match ready_rx.recv() {
+            Ok(Ok(index)) => index,
+            Ok(Err(e)) => {
+                let _ = worker.join();
+                return Err(e);
+            }
+            Err(_) => {
+                let msg = match worker.join() {
+                    Ok(Err(e)) => e.to_string(),
+                    _ => "the worker thread ended during setup".to_string(),
+                };
+                return Err(setup_err(msg));
+            }
+        };
+        Ok(DdsTransport {
+            outgoing: Some(out_tx),
+            control: ctl_tx,
+            incoming: in_rx,
+            counters,
+            index,
+            pending: HashSet::new(),
+            worker: Some(worker),
+        })
+    }
+
+    fn stopped(&mut self) -> BusError {
+        let message = match self.worker.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => e.to_string(),
+            Some(Err(_)) => "the worker thread panicked".to_string(),
+            _ => "the worker thread has ended".to_string(),
+        };
+        BusError::Stopped { transport: NAME, message }
+    }
+}
+
+impl Worker {
+    fn run(
+        &mut self,
+        out_rx: &Receiver<Outgoing>,
+        ctl_rx: &Receiver<Control>,
+        in_tx: &SyncSender<Incoming>,
+        counters: &Counters,
+    ) -> Result<(), BusError> {
+        let mut last_poll = Instant::now();
+        loop {
+            // Outgoing first (bounded work per round so that input is polled at least every ms).
+            let mut disconnected = false;
+            match out_rx.recv_timeout(Duration::from_micros(500)) {
+                Ok(m) => {
+                    self.publish(m, counters);
+                    let mut n = 0;
+                    while n < 256 && last_poll.elapsed() < Duration::from_millis(1) {
+                        match out_rx.try_recv() {
+                            Ok(m) => self.publish(m, counters),
+                            Err(mpsc::TryRecvError::Empty) => break,
+                            Err(mpsc::TryRecvError::Disconnected) => {
+                                disconnected = true;
+                                break;
+                            }
+                        }
+                        n += 1;
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => disconnected = true,
+            }
+            loop {
+                match ctl_rx.try_recv() {
+                    Ok(Control::Respond { token, payload }) => self.respond(token, payload),
+                    Err(_) => break,
+                }
+            }
+            self.poll_input(in_tx, counters);
+            last_poll = Instant::now();
+            if disconnected {
+                // Shutdown: the queue has been drained (a disconnected channel is empty).
+                while let Ok(Control::Respond { token, payload }) = ctl_rx.try_recv() {
+                    self.respond(token, payload);
+                }
+                return Ok(());
+            }
+        }
+    }
+
+    fn publish(&mut self, m: Outgoing, counters: &Counters) {
+        let Outgoing::Publish { index, payload } = m;
+        let Some((_, p)) = self.publishers.get(index) else { return };
+        match p.publish(payload) {
+            Ok(()) => counters.sent.fetch_add(1, Ordering::Relaxed),
+            Err(_) => counters.dropped.fetch_add(1, Ordering::Relaxed),
+        };
+    }
+
+    fn respond(&mut self, token: u64, payload: RawCdr) {
+        if let (Some(id), Some((_, s))) = (self.replies.remove(&token), &self.server) {
+            let _ = s.send_response(id, payload);
+        }
+    }
+
+    fn poll_input(&mut self, in_tx: &SyncSender<Incoming>, counters: &Counters) {
+        if let Some((name, sub)) = &self.commands {
+            for _ in 0..1024 {
+                match sub.take() {
+                    Ok(Some((raw, _info))) => {
+                        counters.received.fetch_add(1, Ordering::Relaxed);
+                        let m = Incoming::Message {
+                            topic: name.clone(),
+                            cdr: raw.with_header(),
+                            received_unix_ns: unix_ns(),
+                        };
+                        if in_tx.try_send(m).is_err() {
+                            counters.discarded.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        counters.received.fetch_add(1, Ordering::Relaxed);
+                        counters.discarded.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+        if let Some((name, server)) = &self.server {
+            for _ in 0..1024 {
+                match server.receive_request() {
+                    Ok(Some((id, raw))) => {
+                        counters.received.fetch_add(1, Ordering::Relaxed);
+                        let token = self.next_token;
+                        self.next_token += 1;
+                        let m = Incoming::Request {
+                            service: name.clone(),
+                            cdr: raw.with_header(),
+                            token: ReplyToken(token),
+                            received_unix_ns: unix_ns(),
+                        };
+                        match in_tx.try_send(m) {
+                            Ok(()) => {
+                                self.replies.insert(token, id);
+                            }
+                            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                                counters.discarded.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        // A request whose service header cannot be read cannot be answered.
+                        counters.received.fetch_add(1, Ordering::Relaxed);
+                        counters.discarded.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Transport for DdsTransport {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn publish(&mut self, topic: &TopicSpec, _stamp_ns: i64, cdr: &[u8]) -> Result<(), BusError> {
+        self.counters.offered.fetch_add(1, Ordering::Relaxed);
+        let Some(&index) = self.index.get(&topic.key) else {
+            return Err(declare_err(&topic.name, "not a published topic of this transport's catalogue"));
+        };
+        let payload = payload(cdr, &topic.name)?;
+        let Some(tx) = &self.outgoing else {
+            return Err(BusError::Stopped { transport: NAME, message: "shut down".into() });
+        };
+        match tx.try_send(Outgoing::Publish { index, payload }) {
+            Ok(()) => Ok(()),
+            Err(TrySendError::Full(_)) => {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                Ok(())
+            }
+            Err(TrySendError::Disconnected(_)) => Err(self.stopped()),
+        }
+    }
+
+    fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError> {
+        loop {
+            match self.incoming.try_recv() {
+                Ok(m) => {
+                    if let Incoming::Request { token, .. } = &m {
+                        self.pending.insert(token.0);
+                    }
+                    into.push(m);
+                }
+                Err(mpsc::TryRecvError::Empty) => return Ok(()),
+                Err(mpsc::TryRecvError::Disconnected) => return Err(self.stopped()),
+            }
+        }
+    }
+
+    fn respond(&mut self, token: ReplyToken, response_cdr: &[u8]) -> Result<(), BusError> {
+        if !self.pending.remove(&token.0) {
+            return Err(BusError::UnknownToken { transport: NAME, token: token.0 });
+        }
+        let payload = payload(response_cdr, "drive/set response")?;
+        self.control.send(Control::Respond { token: token.0, payload }).map_err(|_| self.stopped())
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.counters.snapshot()
+    }
+
+    fn shutdown(&mut self, timeout: Duration) -> Result<TransportStats, BusError> {
+        // Closing the queue tells the worker to drain it and stop.
+        self.outgoing = None;
+        if let Some(worker) = self.worker.take() {
+            let t0 = Instant::now();
+            while !worker.is_finished() && t0.elapsed() < timeout {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if worker.is_finished() {
+                match worker.join() {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => return Err(e),
+                    Err(_) => {
+                        return Err(BusError::Stopped { transport: NAME, message: "worker panicked".into() })
+                    }
+                }
+            }
+            // Past the timeout the worker is left to finish on its own (detached).
+        }
+        Ok(self.counters.snapshot())
+    }
+}
+
+impl Drop for DdsTransport {
+    fn drop(&mut self) {
+        self.outgoing = None;
+    }
+}
+
+/// Subscribes over DDS to every topic the twin publishes (and to its drive commands), for
+/// `bridge record`.
+pub struct DdsListener {
+    heard: Receiver<Heard>,
+    discarded: Arc<AtomicU64>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for DdsListener {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DdsListener").field("discarded", &self.discarded()).finish_non_exhaustive()
+    }
+}
+
+impl DdsListener {
+    /// Opens a node `cfg.node_name` in `cfg.namespace` and subscribes to the catalogue's
+    /// published topics and `drive/command`, each with its QoS.
+    ///
+    /// # Errors
+    /// [`BusError::Setup`], [`BusError::Declare`].
+    pub fn open(cfg: &BusConfig, catalogue: &Catalogue) -> Result<DdsListener, BusError> {
+        let depth = cfg.queue_depth.max(1);
+        let (tx, rx) = mpsc::sync_channel::<Heard>(depth);
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), BusError>>();
+        let discarded = Arc::new(AtomicU64::new(0));
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (cfg2, cat, d2, s2) = (cfg.clone(), catalogue.clone(), discarded.clone(), stop.clone());
+        let worker = std::thread::Builder::new()
+            .name(format!("dds-listen-{}", cfg.node_name))
+            .spawn(move || {
+                let setup = (|| -> Result<_, BusError> {
+                    let (ctx, mut node) = open_node(&cfg2)?;
+                    let mut subs = Vec::new();
+                    for spec in cat.entries() {
+                        if matches!(spec.direction, Direction::Published | Direction::Subscribed) {
+                            subs.push((
+                                spec.name.clone(),
+                                spec.ros_type,
+                                create_subscription(&mut node, spec, 64)?,
+                            ));
+                        }
+                    }
+                    Ok((ctx, node, subs))
+                })();
+                let (_ctx, _node, subs) = match setup {
+                    Ok(s) => {
+                        let _ = ready_tx.send(Ok(()));
+                        s
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return;
+                    }
+                };
+                while !s2.load(Ordering::Relaxed) {
+                    let mut any = false;
+                    for (name, ros_type, sub) in &subs {
+                        for _ in 0..256 {
+                            match sub.take() {
+                                Ok(Some((raw, info))) => {
+                                    any = true;
+                                    let h = Heard {
+                                        topic: name.clone(),
+                                        ros_type: (*ros_type).to_string(),
+                                        cdr: raw.with_header(),
+                                        received_unix_ns: unix_ns(),
+                                        source_ns: info.source_timestamp().map(|t| t.to_nanos()),
+                                    };
+                                    if tx.try_send(h).is_err() {
+                                        d2.fetch_add(1, Ordering::Relaxed);
+                                    }
+                                }
+                                Ok(None) => break,
+                                Err(_) => {
+                                    d2.fetch_add(1, Ordering::Relaxed);
+                                }
+                            }
+                        }
+                    }
+                    if !any {
+                        std::thread::sleep(Duration::from_micros(500));
+                    }
+                }
+            })
+            .map_err(|e| setup_err(format!("starting the listener thread: {e}")))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                let _ = worker.join();
+                return Err(e);
+            }
+            Err(_) => return Err(setup_err("the listener thread ended during setup")),
+        }
+        Ok(DdsListener { heard: rx, discarded, stop, worker: Some(worker) })
+    }
+}
+
+impl Listener for DdsListener {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn recv(&mut self, into: &mut Vec<Heard>, timeout: Duration) -> Result<(), BusError> {
+        match self.heard.recv_timeout(timeout) {
+            Ok(h) => into.push(h),
+            Err(RecvTimeoutError::Timeout) => return Ok(()),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(BusError::Stopped { transport: NAME, message: "listener thread ended".into() })
+            }
+        }
+        while let Ok(h) = self.heard.try_recv() {
+            into.push(h);
+        }
+        Ok(())
+    }
+
+    fn discarded(&self) -> u64 {
+        self.discarded.load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for DdsListener {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn raw_cdr_round_trips_byte_for_byte() {
+        // A DriveCommand: u32, u8, then f64s aligned to 8 after the header.
+        let cmd = msgs::spacegrains_msgs::DriveCommand {
+            id: 7,
+            piston: 2,
+            amplitude_m: 0.002,
+            frequency_hz: 12.5,
+            phase_rad: f64::NAN,
+            ramp_s: 0.1,
+        };
+        let cdr = msgs::encode_cdr(&cmd).unwrap();
+        let raw = payload(&cdr, "t").unwrap();
+        let mut wire = Vec::new();
+        cdr_encoding_write(&raw, &mut wire);
+        assert_eq!(wire, cdr[4..]);
+        let (back, n) = cdr_encoding::from_bytes::<RawCdr, byteorder::LittleEndian>(&wire).unwrap();
+        assert_eq!(n, wire.len());
+        assert_eq!(back.with_header(), cdr);
+    }
+
+    fn cdr_encoding_write(raw: &RawCdr, out: &mut Vec<u8>) {
+        cdr_encoding::to_writer::<_, byteorder::LittleEndian, _>(out, raw).unwrap();
+    }
+
+    #[test]
+    fn payload_without_cdr_le_header_is_refused() {
+        assert!(payload(&[0, 0, 0, 0, 1], "t").is_err());
+        assert!(payload(&[0, 1], "t").is_err());
+    }
+}

@@ -1,0 +1,419 @@
+#!/usr/bin/env python3
+"""DDS interop check of the twin with Eclipse Cyclone DDS (PyPI `cyclonedds`), acting as a
+ROS 2 node would: DDS topics `rt/...`, type names `pkg::msg::dds_::Type_`, CDR decoded by
+Cyclone's own IDL types defined below (nothing of the twin's code is used).
+
+Run it inside the loopback-only namespace (scripts/netns.sh) while `sim_node run --ros2` runs
+(with SPACEGRAINS_DDS_SERVICE_MAPPING=cyclone for the service part). It:
+
+1. receives /clock, the bottom piston's accelerometer, the bottom wall's force, camera a's
+   image and drive/state, and checks what they decode to (units, sizes, monotonic clock);
+2. sends a valid DriveCommand on drive/command and sees drive/ack accept it and drive/state's
+   target amplitude follow it;
+3. sends bad commands (NaN amplitude, amplitude beyond the envelope, unknown piston, a
+   malformed payload) and sees each rejected with a reason;
+4. calls the drive/set service (rmw_cyclonedds request/reply header) and checks the response;
+5. optionally (--flood-s S --flood-rate R) sends R commands per second for S seconds and
+   checks that every one is acknowledged.
+
+Prints one JSON summary line; exit code 0 when every check held, 1 otherwise.
+"""
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+from cyclonedds.core import Qos, Policy
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader, InvalidSample
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+# ---- ROS 2 types, as rosidl_generator_dds_idl names them -------------------------------------
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+@dataclass
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Imu(IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
+    header: Header
+    orientation: Quaternion
+    orientation_covariance: array[float64, 9]
+    angular_velocity: Vector3
+    angular_velocity_covariance: array[float64, 9]
+    linear_acceleration: Vector3
+    linear_acceleration_covariance: array[float64, 9]
+
+
+@dataclass
+class Wrench(IdlStruct, typename="geometry_msgs::msg::dds_::Wrench_"):
+    force: Vector3
+    torque: Vector3
+
+
+@dataclass
+class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped_"):
+    header: Header
+    wrench: Wrench
+
+
+@dataclass
+class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
+    header: Header
+    height: uint32
+    width: uint32
+    encoding: str
+    is_bigendian: uint8
+    step: uint32
+    data: sequence[uint8]
+
+
+@dataclass
+class DriveState(IdlStruct, typename="spacegrains_msgs::msg::dds_::DriveState_"):
+    header: Header
+    frequency_hz: float64
+    target_frequency_hz: float64
+    bottom_amplitude_m: float64
+    bottom_target_amplitude_m: float64
+    bottom_phase_rad: float64
+    bottom_ramp_progress: float64
+    top_amplitude_m: float64
+    top_target_amplitude_m: float64
+    top_phase_rad: float64
+    top_ramp_progress: float64
+    last_command_id: uint32
+
+
+@dataclass
+class DriveCommand(IdlStruct, typename="spacegrains_msgs::msg::dds_::DriveCommand_"):
+    id: uint32
+    piston: uint8
+    amplitude_m: float64
+    frequency_hz: float64
+    phase_rad: float64
+    ramp_s: float64
+
+
+@dataclass
+class Truncated(IdlStruct, typename="spacegrains_msgs::msg::dds_::DriveCommand_"):
+    """Same DDS type name, two bytes of payload: a malformed DriveCommand."""
+
+    id: uint8
+    piston: uint8
+
+
+@dataclass
+class CommandAck(IdlStruct, typename="spacegrains_msgs::msg::dds_::CommandAck_"):
+    id: uint32
+    accepted: bool
+    reason: str
+    effective_time: Time
+
+
+@dataclass
+class SetDriveRequest(IdlStruct, typename="spacegrains_msgs::srv::dds_::SetDrive_Request_"):
+    # rmw_cyclonedds request header: client GUID (lower 8 bytes) and sequence number.
+    client_guid: uint64
+    seq: int64
+    id: uint32
+    piston: uint8
+    amplitude_m: float64
+    frequency_hz: float64
+    phase_rad: float64
+    ramp_s: float64
+
+
+@dataclass
+class SetDriveResponse(IdlStruct, typename="spacegrains_msgs::srv::dds_::SetDrive_Response_"):
+    client_guid: uint64
+    seq: int64
+    id: uint32
+    accepted: bool
+    reason: str
+    effective_time: Time
+
+
+# ---- helpers ---------------------------------------------------------------------------------
+
+
+def qos(depth=10, transient=False):
+    policies = [
+        Policy.Reliability.Reliable(duration(seconds=1)),
+        Policy.History.KeepLast(depth),
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    ]
+    policies.append(Policy.Durability.TransientLocal if transient else Policy.Durability.Volatile)
+    return Qos(*policies)
+
+
+def t_s(time_msg):
+    return time_msg.sec + time_msg.nanosec * 1e-9
+
+
+class Checks:
+    def __init__(self):
+        self.results = []
+
+    def check(self, name, ok, detail):
+        self.results.append({"check": name, "ok": bool(ok), "detail": detail})
+        print(f"[{'pass' if ok else 'FAIL'}] {name}: {detail}", file=sys.stderr, flush=True)
+        return ok
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--namespace", default="/spacegrains")
+    ap.add_argument("--domain", type=int, default=0)
+    ap.add_argument("--timeout-s", type=float, default=60.0)
+    ap.add_argument("--flood-s", type=float, default=0.0)
+    ap.add_argument("--flood-rate", type=float, default=10000.0)
+    ap.add_argument("--no-service", action="store_true")
+    ap.add_argument("--latency-commands", type=int, default=0,
+                    help="send N valid commands one at a time and report command-to-ack latency")
+    args = ap.parse_args()
+    ns = args.namespace.rstrip("/")
+    checks = Checks()
+    deadline = time.monotonic() + args.timeout_s
+
+    dp = DomainParticipant(args.domain)
+    rd = lambda name, ty, **kw: DataReader(dp, Topic(dp, "rt" + name, ty), qos=qos(**kw))
+    clock_r = rd("/clock", Clock, depth=1000)
+    accel_r = rd(f"{ns}/piston/bottom/accel", Imu, depth=1000)
+    force_r = rd(f"{ns}/wall/bottom/force", WrenchStamped, depth=1000)
+    image_r = rd(f"{ns}/camera/a/image_raw", Image, depth=50)
+    state_r = rd(f"{ns}/drive/state", DriveState, depth=1, transient=True)
+    ack_r = rd(f"{ns}/drive/ack", CommandAck, depth=100000)
+    cmd_w = DataWriter(dp, Topic(dp, f"rt{ns}/drive/command", DriveCommand), qos=qos(depth=100000))
+
+    got = {"clock": [], "accel": [], "force": [], "image": [], "state": []}
+    acks = {}
+    ack_times = {}
+
+    def pump():
+        for key, reader in (("clock", clock_r), ("accel", accel_r), ("force", force_r),
+                            ("image", image_r), ("state", state_r)):
+            for s in reader.take(N=1000):
+                if not isinstance(s, InvalidSample):
+                    got[key].append(s)
+        now = time.monotonic()
+        for a in ack_r.take(N=100000):
+            if isinstance(a, InvalidSample):
+                continue
+            acks.setdefault(a.id, []).append(a)
+            ack_times.setdefault(a.id, now)
+
+    # 1. telemetry
+    while time.monotonic() < deadline and not all(len(v) >= 3 for k, v in got.items() if k != "state"):
+        pump()
+        time.sleep(0.01)
+    pump()
+    clocks = [t_s(c.clock) for c in got["clock"]]
+    checks.check("clock received", len(clocks) >= 3 and all(b > a for a, b in zip(clocks, clocks[1:])),
+                 f"{len(clocks)} samples, {clocks[:1]}..{clocks[-1:]} s, strictly increasing")
+    acc = got["accel"]
+    checks.check("accelerometer decoded",
+                 len(acc) >= 3 and all(a.header.frame_id == "piston_bottom" and a.orientation_covariance[0] == -1.0
+                                       and math.isfinite(a.linear_acceleration.z) for a in acc),
+                 f"{len(acc)} Imu, frame {acc[0].header.frame_id if acc else None}, "
+                 f"a_z = {acc[-1].linear_acceleration.z if acc else None} m/s^2")
+    frc = got["force"]
+    checks.check("wall force decoded",
+                 len(frc) >= 3 and all(math.isfinite(f.wrench.force.z) for f in frc),
+                 f"{len(frc)} WrenchStamped, last F_z = {frc[-1].wrench.force.z if frc else None} N")
+    img = got["image"]
+    checks.check("camera image decoded",
+                 len(img) >= 1 and all(i.encoding == "mono8" and len(i.data) == i.step * i.height and i.step == i.width
+                                       for i in img),
+                 f"{len(img)} Image, {img[0].width}x{img[0].height} mono8" if img else "none")
+
+    # 2. a valid command: the ack accepts it, drive/state's target follows.
+    target_m = 0.0031
+    cmd_w.write(DriveCommand(id=101, piston=2, amplitude_m=target_m, frequency_hz=10.0,
+                             phase_rad=float("nan"), ramp_s=0.01))
+    t_sent = time.monotonic()
+    while time.monotonic() < deadline and 101 not in acks:
+        pump()
+        time.sleep(0.005)
+    a = acks.get(101, [None])[0]
+    checks.check("valid command acknowledged", a is not None and a.accepted and a.reason == "",
+                 f"ack {a} after {((ack_times.get(101, t_sent) - t_sent) * 1e3):.1f} ms")
+    followed = None
+    while time.monotonic() < deadline:
+        pump()
+        s = [x for x in got["state"] if x.last_command_id == 101]
+        if s:
+            followed = s[-1]
+            break
+        time.sleep(0.01)
+    checks.check("drive state follows",
+                 followed is not None and abs(followed.bottom_target_amplitude_m - target_m) < 1e-12
+                 and abs(followed.top_target_amplitude_m - target_m) < 1e-12,
+                 f"target amplitudes {followed.bottom_target_amplitude_m if followed else None} / "
+                 f"{followed.top_target_amplitude_m if followed else None} m (sent {target_m} m)")
+
+    # 3. bad commands
+    bad = {
+        102: DriveCommand(id=102, piston=2, amplitude_m=float("nan"), frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0),
+        103: DriveCommand(id=103, piston=2, amplitude_m=1.0, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0),
+        104: DriveCommand(id=104, piston=9, amplitude_m=0.001, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0),
+        105: DriveCommand(id=105, piston=2, amplitude_m=0.001, frequency_hz=float("inf"), phase_rad=0.0, ramp_s=0.0),
+    }
+    for c in bad.values():
+        cmd_w.write(c)
+    # A malformed payload, from a second participant (its own type with the same DDS name).
+    dp2 = DomainParticipant(args.domain)
+    bad_w = DataWriter(dp2, Topic(dp2, f"rt{ns}/drive/command", Truncated), qos=qos())
+    time.sleep(0.5)  # discovery of the second writer
+    bad_w.write(Truncated(id=7, piston=2))
+    while time.monotonic() < deadline and not (all(i in acks for i in bad) and 0 in acks):
+        pump()
+        time.sleep(0.005)
+    for i, c in bad.items():
+        a = acks.get(i, [None])[0]
+        checks.check(f"bad command {i} rejected", a is not None and not a.accepted and len(a.reason) > 0,
+                     f"{c} -> {a.reason if a else 'no ack'}")
+    a = acks.get(0, [None])[0]
+    checks.check("malformed payload rejected", a is not None and not a.accepted and "malformed" in a.reason,
+                 a.reason if a else "no ack")
+
+    # 4. the service, rmw_cyclonedds mapping
+    if not args.no_service:
+        rq = DataWriter(dp, Topic(dp, f"rq{ns}/drive/setRequest", SetDriveRequest), qos=qos())
+        rr = DataReader(dp, Topic(dp, f"rr{ns}/drive/setReply", SetDriveResponse), qos=qos())
+        time.sleep(0.5)
+        guid = 0x1122334455667788
+        rq.write(SetDriveRequest(client_guid=guid, seq=1, id=201, piston=0, amplitude_m=target_m,
+                                 frequency_hz=10.0, phase_rad=float("nan"), ramp_s=0.01))
+        rq.write(SetDriveRequest(client_guid=guid, seq=2, id=202, piston=1, amplitude_m=0.5,
+                                 frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0))
+        replies = {}
+        while time.monotonic() < deadline and len(replies) < 2:
+            for r in rr.take(N=10):
+                if isinstance(r, InvalidSample):
+                    continue
+                replies[r.seq] = r
+            pump()
+            time.sleep(0.005)
+        r1, r2 = replies.get(1), replies.get(2)
+        checks.check("service accepts a valid request",
+                     r1 is not None and r1.id == 201 and r1.accepted and r1.client_guid == guid,
+                     f"{r1}")
+        checks.check("service rejects an invalid request with the reason",
+                     r2 is not None and r2.id == 202 and not r2.accepted and "amplitude" in r2.reason,
+                     f"{r2}")
+        checks.check("service requests are acknowledged on drive/ack too",
+                     201 in acks and 202 in acks, f"acks for {sorted(i for i in acks if i >= 200)}")
+
+    # 5. latency: one command at a time
+    latencies_ms = []
+    for k in range(args.latency_commands):
+        cid = 1000 + k
+        t0 = time.monotonic()
+        # The setting in force again, taking effect at once: a step of the drive would be a
+        # jump of the pistons, and a ramp would queue behind the previous one.
+        cmd_w.write(DriveCommand(id=cid, piston=2, amplitude_m=target_m, frequency_hz=10.0,
+                                 phase_rad=float("nan"), ramp_s=0.0))
+        while time.monotonic() < deadline and cid not in acks:
+            pump()
+            time.sleep(0.0002)
+        if cid in acks:
+            latencies_ms.append((ack_times[cid] - t0) * 1e3)
+    if args.latency_commands:
+        lat = sorted(latencies_ms)
+        med = lat[len(lat) // 2] if lat else None
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else None
+        checks.check("latency commands acknowledged", len(lat) == args.latency_commands,
+                     f"{len(lat)} of {args.latency_commands}; median {med} ms, p99 {p99} ms")
+
+    # 6. flood
+    flood = None
+    if args.flood_s > 0:
+        first = 100000
+        n = int(args.flood_s * args.flood_rate)
+        period = 1.0 / args.flood_rate
+        t0 = time.monotonic()
+        sent = 0
+        invalid = 0
+        for k in range(n):
+            cid = first + k
+            # Every tenth is invalid (amplitude beyond the envelope): rejected, with a reason.
+            if k % 10 == 9:
+                c = DriveCommand(id=cid, piston=2, amplitude_m=1.0, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)
+                invalid += 1
+            else:
+                c = DriveCommand(id=cid, piston=2, amplitude_m=target_m, frequency_hz=10.0,
+                                 phase_rad=float("nan"), ramp_s=0.0)
+            cmd_w.write(c)
+            sent += 1
+            if k % 100 == 0:
+                pump()
+            lag = t0 + (k + 1) * period - time.monotonic()
+            if lag > 0:
+                time.sleep(lag)
+        send_s = time.monotonic() - t0
+        flood_deadline = time.monotonic() + max(30.0, args.flood_s * 3)
+        while time.monotonic() < flood_deadline:
+            pump()
+            if all((first + k) in acks for k in range(n)):
+                break
+            time.sleep(0.01)
+        answered = [first + k for k in range(n) if (first + k) in acks]
+        wrong = [i for i in answered if acks[i][0].accepted == ((i - first) % 10 == 9)]
+        no_reason = [i for i in answered if not acks[i][0].accepted and not acks[i][0].reason]
+        flood = {"sent": sent, "send_s": round(send_s, 3), "rate_hz": round(sent / send_s, 1),
+                 "answered": len(answered), "invalid": invalid, "wrong_verdict": len(wrong),
+                 "rejected_without_reason": len(no_reason)}
+        checks.check("flood: every command answered, each bad one rejected with a reason",
+                     len(answered) == n and not wrong and not no_reason, json.dumps(flood))
+
+    pump()
+    summary = {
+        "ok": all(r["ok"] for r in checks.results),
+        "checks": checks.results,
+        "received": {k: len(v) for k, v in got.items()},
+        "acks": len(acks),
+        "flood": flood,
+        "latency_ms": latencies_ms,
+    }
+    print(json.dumps(summary, default=str))
+    return 0 if summary["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

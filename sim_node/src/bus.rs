@@ -1,0 +1,372 @@
+//! The node on the bus: fans every encoded output out to the MCAP recording and to each network
+//! transport, takes the drive commands the transports received, and paces simulated time.
+//!
+//! Commands (docs/ICD.md, "Commands and pacing"): between engine chunks the node polls every
+//! transport. Chunks end on whole multiples of [`BUS_CHUNK_S`] of simulated time, so a
+//! command received while the engine computes the chunk `(k−1)·1 ms … k·1 ms` is applied at
+//! t = k·1 ms (or, with `--pace realtime` when the engine is ahead, at the first boundary after
+//! it arrived). Each command is decoded here (a malformed payload is rejected with its reason,
+//! never a panic), recorded on `<ns>/drive/command` in the MCAP, applied by the instrument, and
+//! acknowledged on `<ns>/drive/ack` (bus and MCAP); a `drive/set` request also gets the
+//! acknowledgement as its response.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use bridge::{Incoming, Transport, TransportStats};
+use msgs::catalogue::{Catalogue, TopicKey};
+use msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use msgs::spacegrains_msgs::{DriveCommand as WireCommand, SetDriveRequest, SetDriveResponse};
+
+use crate::instrument::drive::{CommandAck, DriveCommand, PistonSel};
+use crate::instrument::twin::{Instrument, Output, OutputSink};
+use crate::record::{encode, ros_time, McapSink, ProtocolEventOut};
+
+/// Simulated time between two polls of the bus (s): commands take effect on these boundaries.
+pub const BUS_CHUNK_S: f64 = 1e-3;
+
+/// How simulated time relates to the wall clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pace {
+    /// As fast as the engine runs.
+    Max,
+    /// Simulated time never runs ahead of the wall clock (the node sleeps when it is ahead);
+    /// when the engine cannot keep up, the lag is reported.
+    Realtime,
+}
+
+impl Pace {
+    /// `max` or `realtime`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Pace::Max => "max",
+            Pace::Realtime => "realtime",
+        }
+    }
+}
+
+/// Where the run stands against the wall clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PacingState {
+    /// Simulated seconds per wall second since the start.
+    pub real_time_factor: f64,
+    /// How far simulated time is behind the wall clock (s, ≥ 0).
+    pub lag_s: f64,
+    /// Largest lag so far (s).
+    pub max_lag_s: f64,
+}
+
+/// Holds simulated time to the wall clock ([`Pace::Realtime`]) and measures the lag.
+#[derive(Debug)]
+pub struct Pacer {
+    pace: Pace,
+    start: Instant,
+    t0_s: f64,
+    /// The latest figures.
+    pub state: PacingState,
+}
+
+impl Pacer {
+    /// Starts the wall clock now, at simulated time `t0_s`.
+    pub fn new(pace: Pace, t0_s: f64) -> Self {
+        Pacer { pace, start: Instant::now(), t0_s, state: PacingState::default() }
+    }
+
+    /// The pace.
+    pub fn pace(&self) -> Pace {
+        self.pace
+    }
+
+    /// After a chunk that ended at simulated time `t_s`: sleeps while the simulation is ahead
+    /// of the wall clock (realtime pace), then updates the figures.
+    pub fn after_chunk(&mut self, t_s: f64) {
+        let sim = (t_s - self.t0_s).max(0.0);
+        if self.pace == Pace::Realtime {
+            let ahead = sim - self.start.elapsed().as_secs_f64();
+            if ahead > 0.0 {
+                std::thread::sleep(Duration::from_secs_f64(ahead));
+            }
+        }
+        let wall = self.start.elapsed().as_secs_f64().max(1e-9);
+        let lag = (wall - sim).max(0.0);
+        self.state.real_time_factor = sim / wall;
+        self.state.lag_s = lag;
+        self.state.max_lag_s = self.state.max_lag_s.max(lag);
+    }
+}
+
+/// One transport and what the node counted for it.
+struct Attached {
+    transport: Box<dyn Transport>,
+    /// `publish` calls that returned an error (the message is lost for this transport).
+    errors: u64,
+    last_error: Option<String>,
+}
+
+/// The node's output: the MCAP recording plus every transport.
+pub struct Fanout {
+    /// The recording (always written; telemetry is never dropped there).
+    pub mcap: McapSink,
+    transports: Vec<Attached>,
+    catalogue: Catalogue,
+    /// Pacing figures added to `/diagnostics` when set.
+    pub pacing: Option<(Pace, PacingState)>,
+    /// Commands received (topic and service), decoded or not.
+    pub commands_received: u64,
+    /// Commands rejected (malformed, unknown piston, outside the envelope, …).
+    pub commands_rejected: u64,
+}
+
+impl std::fmt::Debug for Fanout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fanout")
+            .field("transports", &self.transports.iter().map(|a| a.transport.name()).collect::<Vec<_>>())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Fanout {
+    /// The recording and the transports the node runs with (possibly none).
+    pub fn new(mcap: McapSink, transports: Vec<Box<dyn Transport>>, catalogue: Catalogue) -> Self {
+        Fanout {
+            mcap,
+            transports: transports
+                .into_iter()
+                .map(|transport| Attached { transport, errors: 0, last_error: None })
+                .collect(),
+            catalogue,
+            pacing: None,
+            commands_received: 0,
+            commands_rejected: 0,
+        }
+    }
+
+    /// Whether any transport is attached.
+    pub fn has_transports(&self) -> bool {
+        !self.transports.is_empty()
+    }
+
+    /// Writes one encoded message to the recording and offers it to every transport.
+    pub fn send(&mut self, key: TopicKey, t_s: f64, cdr: &[u8]) -> Result<()> {
+        self.mcap.write_key(key, t_s, cdr)?;
+        if self.transports.is_empty() {
+            return Ok(());
+        }
+        let Some(spec) = self.catalogue.get(key) else { return Ok(()) };
+        let stamp_ns = (t_s * 1e9).round() as i64;
+        for a in &mut self.transports {
+            if let Err(e) = a.transport.publish(spec, stamp_ns, cdr) {
+                a.errors += 1;
+                a.last_error = Some(e.to_string());
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes a protocol event (recording and bus).
+    pub fn protocol_event(&mut self, ev: &ProtocolEventOut) -> Result<()> {
+        let bytes = crate::record::encode_protocol_event(ev)?;
+        self.send(TopicKey::ProtocolEvents, ev.t_s, &bytes)
+    }
+
+    /// Counters per transport: `(name, stats, publish errors)`.
+    pub fn transport_stats(&self) -> Vec<(&'static str, TransportStats, u64)> {
+        self.transports.iter().map(|a| (a.transport.name(), a.transport.stats(), a.errors)).collect()
+    }
+
+    /// Flushes and closes every transport (each waits at most `timeout`); returns the final
+    /// counters as JSON for the run report, and the first error.
+    pub fn shutdown(&mut self, timeout: Duration) -> (BTreeMap<String, serde_json::Value>, Option<String>) {
+        let mut report = BTreeMap::new();
+        let mut first_error = None;
+        for a in &mut self.transports {
+            let name = a.transport.name();
+            let stats = match a.transport.shutdown(timeout) {
+                Ok(s) => s,
+                Err(e) => {
+                    first_error.get_or_insert_with(|| format!("{name}: {e}"));
+                    a.transport.stats()
+                }
+            };
+            report.insert(
+                name.to_string(),
+                serde_json::json!({
+                    "offered": stats.offered,
+                    "sent": stats.sent,
+                    "dropped": stats.dropped,
+                    "received": stats.received,
+                    "discarded": stats.discarded,
+                    "publish_errors": a.errors,
+                    "last_error": a.last_error,
+                }),
+            );
+        }
+        (report, first_error)
+    }
+
+    fn diagnostics_with_pacing(&self, cdr: &[u8]) -> Result<Vec<u8>> {
+        let Some((pace, st)) = self.pacing else { return Ok(cdr.to_vec()) };
+        let mut arr: DiagnosticArray = msgs::decode_cdr(cdr)?;
+        let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
+        let mut values = vec![
+            kv("pace", pace.name().into()),
+            kv("real_time_factor", format!("{:.4}", st.real_time_factor)),
+            kv("lag_s", format!("{:.3}", st.lag_s)),
+            kv("max_lag_s", format!("{:.3}", st.max_lag_s)),
+            kv("commands_received", self.commands_received.to_string()),
+            kv("commands_rejected", self.commands_rejected.to_string()),
+        ];
+        let mut dropped = 0;
+        for (name, s, errors) in self.transport_stats() {
+            dropped += s.dropped + errors;
+            values.push(kv(&format!("{name}.offered"), s.offered.to_string()));
+            values.push(kv(&format!("{name}.sent"), s.sent.to_string()));
+            values.push(kv(&format!("{name}.dropped"), (s.dropped + errors).to_string()));
+            values.push(kv(&format!("{name}.received"), s.received.to_string()));
+            values.push(kv(&format!("{name}.discarded"), s.discarded.to_string()));
+        }
+        let behind = pace == Pace::Realtime && st.lag_s > 0.1;
+        let level = u8::from(behind || dropped > 0);
+        let message = match (behind, dropped > 0) {
+            (true, _) => format!("engine cannot keep up: {:.3} s behind the wall clock", st.lag_s),
+            (false, true) => format!("{dropped} messages dropped by transports"),
+            _ => "OK".into(),
+        };
+        let header_stamp = arr.header.stamp;
+        arr.status.push(DiagnosticStatus {
+            level,
+            name: "spacegrains: pacing and bus".into(),
+            message,
+            hardware_id: "sim_node".into(),
+            values,
+        });
+        arr.header.stamp = header_stamp;
+        Ok(msgs::encode_cdr(&arr)?)
+    }
+}
+
+impl OutputSink for Fanout {
+    fn output(&mut self, out: Output) -> Result<()> {
+        if let Output::Science(s) = &out {
+            self.mcap.science.push(s.clone());
+        }
+        let is_diag = matches!(out, Output::Diagnostics { .. });
+        for (key, t_s, bytes) in encode(&out)? {
+            if is_diag {
+                let bytes = self.diagnostics_with_pacing(&bytes)?;
+                self.send(key, t_s, &bytes)?;
+            } else {
+                self.send(key, t_s, &bytes)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Applies one wire command: an unknown piston code is rejected here with the reason (the
+/// instrument never sees it); anything else goes to [`Instrument::command`], which validates
+/// it and emits the acknowledgement. `phase_rad` NaN keeps the phase.
+fn apply_wire(inst: &mut Instrument, c: &WireCommand, fan: &mut Fanout) -> Result<CommandAck> {
+    let Some(piston) = PistonSel::from_code(c.piston) else {
+        let ack = CommandAck {
+            id: c.id,
+            accepted: false,
+            reason: format!("piston = {}: unknown piston code (0 bottom, 1 top, 2 both)", c.piston),
+            effective_t_s: inst.time_s(),
+        };
+        fan.output(Output::Ack(ack.clone()))?;
+        return Ok(ack);
+    };
+    let cmd = DriveCommand {
+        id: c.id,
+        piston,
+        amplitude_m: c.amplitude_m,
+        frequency_hz: c.frequency_hz,
+        phase_rad: if c.phase_rad.is_nan() { None } else { Some(c.phase_rad) },
+        ramp_s: c.ramp_s,
+    };
+    Ok(inst.command(&cmd, fan)?)
+}
+
+fn reject_malformed(
+    inst: &Instrument,
+    what: &str,
+    cdr: &[u8],
+    e: &msgs::MsgsError,
+    fan: &mut Fanout,
+) -> Result<CommandAck> {
+    let ack = CommandAck {
+        id: 0,
+        accepted: false,
+        reason: format!("malformed {what} ({} bytes): {e}", cdr.len()),
+        effective_t_s: inst.time_s(),
+    };
+    fan.output(Output::Ack(ack.clone()))?;
+    Ok(ack)
+}
+
+/// Polls every transport and applies what arrived, in order of arrival per transport
+/// (transports in the order given). Returns the number of commands handled.
+pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize> {
+    if fan.transports.is_empty() {
+        return Ok(0);
+    }
+    let mut handled = 0;
+    let mut buf = Vec::new();
+    for i in 0..fan.transports.len() {
+        buf.clear();
+        fan.transports[i].transport.poll(&mut buf)?;
+        for inc in buf.drain(..) {
+            handled += 1;
+            fan.commands_received += 1;
+            let ack = match &inc {
+                Incoming::Message { topic, cdr, .. } => {
+                    let is_command =
+                        fan.catalogue.get(TopicKey::DriveCommand).is_some_and(|s| &s.name == topic);
+                    if !is_command {
+                        fan.commands_rejected += 1;
+                        continue;
+                    }
+                    match msgs::decode_cdr::<WireCommand>(cdr) {
+                        Ok(c) => {
+                            fan.mcap.write_key(TopicKey::DriveCommand, inst.time_s(), cdr)?;
+                            apply_wire(inst, &c, fan)?
+                        }
+                        Err(e) => reject_malformed(inst, "spacegrains_msgs/msg/DriveCommand", cdr, &e, fan)?,
+                    }
+                }
+                Incoming::Request { cdr, token, .. } => {
+                    let ack = match msgs::decode_cdr::<SetDriveRequest>(cdr) {
+                        Ok(r) => {
+                            // Same fields, same layout: the request is recorded as the command.
+                            let c = WireCommand::from(r);
+                            let as_command = msgs::encode_cdr(&c)?;
+                            fan.mcap.write_key(TopicKey::DriveCommand, inst.time_s(), &as_command)?;
+                            apply_wire(inst, &c, fan)?
+                        }
+                        Err(e) => {
+                            reject_malformed(inst, "spacegrains_msgs/srv/SetDrive_Request", cdr, &e, fan)?
+                        }
+                    };
+                    let resp = SetDriveResponse {
+                        id: ack.id,
+                        accepted: ack.accepted,
+                        reason: ack.reason.clone(),
+                        effective_time: ros_time(ack.effective_t_s),
+                    };
+                    let bytes = msgs::encode_cdr(&resp)?;
+                    fan.transports[i]
+                        .transport
+                        .respond(*token, &bytes)
+                        .map_err(|e| anyhow!("answering drive/set: {e}"))?;
+                    ack
+                }
+            };
+            if !ack.accepted {
+                fan.commands_rejected += 1;
+            }
+        }
+    }
+    Ok(handled)
+}

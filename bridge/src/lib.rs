@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`record`] | in-process MCAP recorder in the rosbag2 convention (ICD, "Recordings (MCAP)") |
 //! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
+//! | [`record_cmd`] | `bridge record`: what the bus carries, into MCAP |
 //! | `dds` | ROS 2 over DDS: `DdsTransport`, `DdsListener` (feature `dds`) |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
@@ -16,6 +17,7 @@ pub mod bus;
 pub mod dds;
 pub mod error;
 pub mod record;
+pub mod record_cmd;
 
 pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;

@@ -82,6 +82,10 @@ struct BusArgs {
     /// --zenoh, max without a bus.
     #[arg(long, value_parser = parse_pace)]
     pace: Option<Pace>,
+    /// With a bus: seconds to wait after joining it before the first step, so that peers
+    /// (recorders, ground software) discover the node and receive the very first messages.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    bus_wait_s: f64,
 }
 
 fn parse_pace(s: &str) -> Result<Pace, String> {
@@ -203,6 +207,12 @@ fn run(
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
     meta.insert("pace".into(), pace.name().into());
     sink.mcap.metadata("spacegrains", meta)?;
+    if on_bus && bus.bus_wait_s > 0.0 {
+        if !bus.bus_wait_s.is_finite() || bus.bus_wait_s > 600.0 {
+            anyhow::bail!("--bus-wait-s {}: expected 0 to 600 seconds", bus.bus_wait_s);
+        }
+        std::thread::sleep(std::time::Duration::from_secs_f64(bus.bus_wait_s));
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     {

@@ -301,16 +301,18 @@ def main():
     bad_w = DataWriter(dp2, Topic(dp2, f"rt{ns}/drive/command", Truncated), qos=qos())
     time.sleep(0.5)  # discovery of the second writer
     bad_w.write(Truncated(id=7, piston=2))
-    while time.monotonic() < deadline and not (all(i in acks for i in bad) and 0 in acks):
+    # The malformed payload has no readable id: its ack has id 0 (as may the protocol's own
+    # first command, which is accepted).
+    malformed = lambda: [a for a in acks.get(0, []) if not a.accepted and "malformed" in a.reason]
+    while time.monotonic() < deadline and not (all(i in acks for i in bad) and malformed()):
         pump()
         time.sleep(0.005)
     for i, c in bad.items():
         a = acks.get(i, [None])[0]
         checks.check(f"bad command {i} rejected", a is not None and not a.accepted and len(a.reason) > 0,
                      f"{c} -> {a.reason if a else 'no ack'}")
-    a = acks.get(0, [None])[0]
-    checks.check("malformed payload rejected", a is not None and not a.accepted and "malformed" in a.reason,
-                 a.reason if a else "no ack")
+    m = malformed()
+    checks.check("malformed payload rejected", len(m) == 1, m[0].reason if m else f"no such ack in {acks.get(0)}")
 
     # 4. the service, rmw_cyclonedds mapping
     if not args.no_service:

@@ -38,6 +38,9 @@ use crate::bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Tra
 
 const NAME: &str = "dds";
 
+/// How long the node stays on the bus after the last message was written, at shutdown.
+const LINGER: Duration = Duration::from_millis(500);
+
 /// Largest payload accepted from the network (bytes); a longer one is truncated to this and
 /// will fail to decode in the node.
 const MAX_PAYLOAD_BYTES: usize = 64 << 20;
@@ -431,9 +434,16 @@ impl Worker {
             self.poll_input(in_tx, counters);
             last_poll = Instant::now();
             if disconnected {
-                // Shutdown: the queue has been drained (a disconnected channel is empty).
-                while let Ok(Control::Respond { token, payload }) = ctl_rx.try_recv() {
-                    self.respond(token, payload);
+                // Shutdown: the queue has been drained (a disconnected channel is empty). The
+                // node stays up a little longer so that reliable readers get retransmissions
+                // of the last samples (ros2-client does not expose the writers'
+                // wait-for-acknowledgements).
+                let until = Instant::now() + LINGER;
+                while Instant::now() < until {
+                    while let Ok(Control::Respond { token, payload }) = ctl_rx.try_recv() {
+                        self.respond(token, payload);
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
                 }
                 return Ok(());
             }

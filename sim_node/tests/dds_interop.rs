@@ -1,0 +1,231 @@
+//! The twin on ROS 2 over DDS, checked against an implementation nobody here wrote (Eclipse
+//! Cyclone DDS, PyPI `cyclonedds`, driven by `scripts/dds_interop.py`) and against its own
+//! recording (`bridge record` over DDS).
+//!
+//! Network safety: every test re-executes itself through `scripts/netns.sh`, i.e. inside a
+//! private network namespace with only the loopback interface; nothing opens DDS in the host
+//! namespace (docs/network-safety.md). Each test gets its own namespace, so tests run in
+//! parallel without hearing each other.
+//!
+//! Needs: root (for `unshare -n`), Python 3 (the test creates `./.venv` with
+//! `scripts/setup-python.sh` if cyclonedds is missing).
+#![cfg(feature = "dds")]
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
+const MARK: &str = "SPACEGRAINS_IN_NETNS";
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// Outside the namespace: runs this very test again through `scripts/netns.sh` and returns
+/// false (the caller returns). Inside: returns true (the caller runs the body).
+fn in_netns(test: &str) -> bool {
+    if std::env::var_os(MARK).is_some() {
+        return true;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let status = Command::new(repo_root().join("scripts/netns.sh"))
+        .arg("env")
+        .arg(format!("{MARK}=1"))
+        .arg(exe)
+        .args([test, "--exact", "--nocapture", "--test-threads=1"])
+        .status()
+        .expect("running scripts/netns.sh");
+    assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");
+    false
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("dds_interop")
+        .join(format!("{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `.venv/bin/python` able to import cyclonedds (runs scripts/setup-python.sh if not).
+fn venv_python() -> PathBuf {
+    let root = repo_root();
+    let python = root.join(".venv/bin/python");
+    let ok = |p: &Path| {
+        Command::new(p).args(["-c", "import cyclonedds.domain"]).output().is_ok_and(|o| o.status.success())
+    };
+    if !ok(&python) {
+        let o = Command::new("bash").arg(root.join("scripts/setup-python.sh")).output().unwrap();
+        assert!(o.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(ok(&python), "{} cannot import cyclonedds", python.display());
+    }
+    python
+}
+
+fn wait_timeout(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn protocol(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols").join(name)
+}
+
+fn sim_node(proto: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(SIM_NODE);
+    c.arg("run").arg(proto).arg("--out").arg(out).args(extra);
+    c
+}
+
+fn report(out: &Path, stem: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join(format!("{stem}.json"))).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Messages per topic, from an MCAP file's summary statistics.
+fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("the recording has a summary");
+    let stats = summary.stats.expect("the summary has statistics");
+    stats.channel_message_counts.iter().map(|(id, n)| (summary.channels[id].topic.clone(), *n)).collect()
+}
+
+/// Telemetry: everything the twin publishes on its own schedule (not the command echo).
+fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
+    counts
+        .iter()
+        .filter(|(t, _)| !t.ends_with("/drive/ack") && !t.ends_with("/drive/command"))
+        .map(|(t, n)| (t.clone(), *n))
+        .collect()
+}
+
+/// Cyclone DDS receives the twin's accelerometer, force, camera and clock topics and decodes
+/// them with its own IDL types; a drive command is acknowledged and drive/state follows; bad
+/// commands (NaN, out of range, unknown piston, malformed CDR) are rejected with a reason; the
+/// service answers; a 2 s flood at 10 000 commands/s is answered command by command. The twin
+/// loses no telemetry in its own recording: every telemetry topic has exactly the messages of
+/// the same protocol run without a bus.
+#[test]
+fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
+    if !in_netns("cyclonedds_peer_reads_telemetry_and_commands_the_drive") {
+        return;
+    }
+    let python = venv_python();
+    let proto = protocol("dds-interop.toml");
+    let out_bus = temp_dir("bus");
+    let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "max"])
+        .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
+        .env("ROS_DOMAIN_ID", "7")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let py = Command::new(&python)
+        .arg(repo_root().join("scripts/dds_interop.py"))
+        .args(["--domain", "7", "--timeout-s", "90", "--flood-s", "2", "--flood-rate", "10000"])
+        .args(["--latency-commands", "20"])
+        .output()
+        .unwrap();
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    eprintln!("{py_err}");
+    assert!(py.status.success(), "dds_interop.py failed ({:?}):\n{py_out}\n{py_err}", py.status);
+    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["ok"], true);
+    assert_eq!(summary["flood"]["answered"], 20000, "{summary}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+
+    let rep = report(&out_bus, "dds-interop");
+    let dds = &rep["transports"]["dds"];
+    let offered = dds["offered"].as_u64().unwrap();
+    assert_eq!(offered, dds["sent"].as_u64().unwrap() + dds["dropped"].as_u64().unwrap(), "{dds}");
+    // 20 000 flood + 20 latency + 1 valid + 4 bad + 1 malformed on the topic, 2 service calls.
+    assert_eq!(dds["received"].as_u64().unwrap(), 20_028, "{dds}");
+    assert_eq!(rep["pacing"]["commands_received"], 20_028);
+    assert_eq!(rep["pacing"]["commands_rejected"], 2000 + 5 + 1);
+
+    let bus_counts = mcap_counts(&out_bus.join("dds-interop.mcap"));
+    // Every command recorded on drive/command except the malformed one (it has no valid
+    // payload to record), and one ack per command.
+    assert_eq!(bus_counts["/spacegrains/drive/command"], 20_027);
+
+    // The same protocol without a bus: the same telemetry, message for message.
+    let out_ref = temp_dir("ref");
+    let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let ref_counts = mcap_counts(&out_ref.join("dds-interop.mcap"));
+    // One ack per bus command, besides those of the protocol's own commands.
+    assert_eq!(bus_counts["/spacegrains/drive/ack"], 20_028 + ref_counts["/spacegrains/drive/ack"]);
+    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
+}
+
+/// `bridge record` of a twin on the bus has the twin's topics and message counts: every
+/// topic, including the commands it heard and their acknowledgements.
+#[test]
+fn bridge_record_hears_what_the_twin_records() {
+    if !in_netns("bridge_record_hears_what_the_twin_records") {
+        return;
+    }
+    let out = temp_dir("record");
+    let heard = out.join("heard.mcap");
+    let catalogue = msgs::catalogue::Catalogue::default();
+    let cfg = bridge::BusConfig::from_env("recorder_under_test", "/spacegrains").unwrap();
+    let mut listeners: Vec<Box<dyn bridge::Listener>> =
+        vec![Box::new(bridge::dds::DdsListener::open(&cfg, &catalogue).unwrap())];
+    let stop = AtomicBool::new(false);
+    let proto = protocol("e2e-all-streams.toml");
+    let (rec, sim_status) = std::thread::scope(|s| {
+        let recorder = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn_scoped(s, || bridge::record_cmd::record(&mut listeners, &catalogue, &heard, None, &stop))
+            .unwrap();
+        let mut sim = sim_node(&proto, &out, &["--ros2", "--pace", "max"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let st = wait_timeout(&mut sim, Duration::from_secs(180), "sim_node run --ros2");
+        // Let the last samples arrive, then finish the file.
+        std::thread::sleep(Duration::from_secs(1));
+        stop.store(true, Ordering::SeqCst);
+        (recorder.join().unwrap(), st)
+    });
+    assert!(sim_status.success(), "{sim_status:?}");
+    let rec = rec.unwrap();
+    assert_eq!(rec.discarded["dds"], 0);
+    let twin = mcap_counts(&out.join("e2e-all-streams.mcap"));
+    let got = mcap_counts(&heard);
+    assert_eq!(rec.counts, got);
+    // RELIABLE everywhere, nothing dropped by the twin (checked below), a second of discovery
+    // before the first step: the recording over the bus is the twin's own, topic by topic.
+    let rep = report(&out, "e2e-all-streams");
+    assert_eq!(rep["transports"]["dds"]["dropped"], 0, "{}", rep["transports"]);
+    assert_eq!(got.keys().collect::<Vec<_>>(), twin.keys().collect::<Vec<_>>(), "the same topics");
+    // KEEP_LAST writers may replace a sample a slow reader has not acknowledged yet (the QoS
+    // allows it, and nobody can count it): at most 1 % of the messages, none ever invented.
+    let mut missing = 0;
+    for (topic, n) in &twin {
+        let h = got[topic];
+        assert!(h <= *n, "{topic}: heard {h} > recorded {n}");
+        missing += n - h;
+    }
+    let total: u64 = twin.values().sum();
+    eprintln!("bridge record: {} of {total} messages heard, {missing} missing", total - missing);
+    assert!(missing * 100 <= total, "{missing} of {total} messages missing:\n{got:?}\n{twin:?}");
+}

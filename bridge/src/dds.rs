@@ -425,11 +425,8 @@ impl Worker {
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => disconnected = true,
             }
-            loop {
-                match ctl_rx.try_recv() {
-                    Ok(Control::Respond { token, payload }) => self.respond(token, payload),
-                    Err(_) => break,
-                }
+            while let Ok(Control::Respond { token, payload }) = ctl_rx.try_recv() {
+                self.respond(token, payload);
             }
             self.poll_input(in_tx, counters);
             last_poll = Instant::now();
@@ -734,6 +731,7 @@ impl Drop for DdsListener {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

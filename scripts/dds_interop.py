@@ -204,6 +204,8 @@ def main():
     ap.add_argument("--flood-s", type=float, default=0.0)
     ap.add_argument("--flood-rate", type=float, default=10000.0)
     ap.add_argument("--no-service", action="store_true")
+    ap.add_argument("--target-amplitude-m", type=float, default=0.0031,
+                    help="amplitude of the valid commands (use the protocol's own to change nothing)")
     ap.add_argument("--latency-commands", type=int, default=0,
                     help="send N valid commands one at a time and report command-to-ack latency")
     args = ap.parse_args()
@@ -263,7 +265,7 @@ def main():
                  f"{len(img)} Image, {img[0].width}x{img[0].height} mono8" if img else "none")
 
     # 2. a valid command: the ack accepts it, drive/state's target follows.
-    target_m = 0.0031
+    target_m = args.target_amplitude_m
     cmd_w.write(DriveCommand(id=101, piston=2, amplitude_m=target_m, frequency_hz=10.0,
                              phase_rad=float("nan"), ramp_s=0.01))
     t_sent = time.monotonic()

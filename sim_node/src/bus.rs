@@ -370,3 +370,202 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
     }
     Ok(handled)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use bridge::{BusError, ReplyToken};
+    use msgs::catalogue::{Direction, TopicSpec};
+    use msgs::spacegrains_msgs::CommandAck as WireAck;
+
+    use super::*;
+    use crate::engine::{CellPreset, GrainInit, SoftSphereEngine};
+    use crate::instrument::twin::InstrumentConfig;
+
+    /// What an in-memory transport saw.
+    #[derive(Default)]
+    struct Seen {
+        inbox: Vec<Incoming>,
+        published: Vec<(String, Vec<u8>)>,
+        responses: Vec<(u64, Vec<u8>)>,
+        fail_publish: bool,
+    }
+
+    struct Fake(Arc<Mutex<Seen>>);
+
+    impl Transport for Fake {
+        fn name(&self) -> &'static str {
+            "fake"
+        }
+        fn publish(&mut self, topic: &TopicSpec, _stamp_ns: i64, cdr: &[u8]) -> Result<(), BusError> {
+            let mut s = self.0.lock().unwrap();
+            if s.fail_publish {
+                return Err(BusError::Stopped { transport: "fake", message: "down".into() });
+            }
+            s.published.push((topic.name.clone(), cdr.to_vec()));
+            Ok(())
+        }
+        fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError> {
+            into.append(&mut self.0.lock().unwrap().inbox);
+            Ok(())
+        }
+        fn respond(&mut self, token: ReplyToken, response_cdr: &[u8]) -> Result<(), BusError> {
+            self.0.lock().unwrap().responses.push((token.0, response_cdr.to_vec()));
+            Ok(())
+        }
+        fn stats(&self) -> TransportStats {
+            TransportStats::default()
+        }
+        fn shutdown(&mut self, _timeout: Duration) -> Result<TransportStats, BusError> {
+            Ok(self.stats())
+        }
+    }
+
+    fn setup(tag: &str) -> (Instrument, Fanout, Arc<Mutex<Seen>>, std::path::PathBuf) {
+        let cfg = CellPreset::set_s(1).config();
+        let idle = GrainInit {
+            species: 0,
+            pos: nalgebra::Vector3::zeros(),
+            vel: nalgebra::Vector3::zeros(),
+            omega: nalgebra::Vector3::zeros(),
+        };
+        let engine = SoftSphereEngine::from_grains(cfg, &[idle]).unwrap();
+        let inst = Instrument::new(engine, InstrumentConfig::default(), None, 1).unwrap();
+        let catalogue = Catalogue::default();
+        let keys: Vec<TopicKey> = catalogue
+            .by_direction(Direction::Published)
+            .map(|s| s.key)
+            .chain([TopicKey::DriveCommand])
+            .collect();
+        let path = std::env::temp_dir().join(format!("sim_node-bus-{tag}-{}.mcap", std::process::id()));
+        let mcap =
+            McapSink::create(&path, catalogue.clone(), &keys, bridge::RecorderOptions::default()).unwrap();
+        let seen = Arc::new(Mutex::new(Seen::default()));
+        let fan = Fanout::new(mcap, vec![Box::new(Fake(seen.clone()))], catalogue);
+        (inst, fan, seen, path)
+    }
+
+    fn command(id: u32, piston: u8, amplitude_m: f64) -> Vec<u8> {
+        msgs::encode_cdr(&WireCommand {
+            id,
+            piston,
+            amplitude_m,
+            frequency_hz: 10.0,
+            phase_rad: f64::NAN,
+            ramp_s: 0.05,
+        })
+        .unwrap()
+    }
+
+    fn on_topic(cdr: Vec<u8>) -> Incoming {
+        Incoming::Message { topic: "/spacegrains/drive/command".into(), cdr, received_unix_ns: 0 }
+    }
+
+    #[test]
+    fn every_command_is_answered_bad_ones_with_a_reason() {
+        let (mut inst, mut fan, seen, path) = setup("answers");
+        let valid_request = msgs::encode_cdr(&SetDriveRequest {
+            id: 21,
+            piston: 0,
+            amplitude_m: 0.002,
+            frequency_hz: 10.0,
+            phase_rad: f64::NAN,
+            ramp_s: 0.05,
+        })
+        .unwrap();
+        seen.lock().unwrap().inbox = vec![
+            on_topic(vec![0, 1, 0, 0, 7]),      // truncated payload
+            on_topic(vec![0x12, 0x34]),         // not even a header
+            on_topic(command(11, 2, f64::NAN)), // NaN amplitude
+            on_topic(command(12, 7, 0.002)),    // unknown piston
+            on_topic(command(13, 2, 0.5)),      // beyond the envelope
+            on_topic(command(14, 2, 0.002)),    // valid
+            Incoming::Request {
+                service: "/spacegrains/drive/set".into(),
+                cdr: valid_request,
+                token: ReplyToken(1),
+                received_unix_ns: 0,
+            },
+            Incoming::Request {
+                service: "/spacegrains/drive/set".into(),
+                cdr: vec![0, 1, 0, 0],
+                token: ReplyToken(2),
+                received_unix_ns: 0,
+            },
+        ];
+        assert_eq!(service_commands(&mut inst, &mut fan).unwrap(), 8);
+        let s = seen.lock().unwrap();
+        let acks: Vec<WireAck> = s
+            .published
+            .iter()
+            .filter(|(t, _)| t == "/spacegrains/drive/ack")
+            .map(|(_, b)| msgs::decode_cdr(b).unwrap())
+            .collect();
+        let verdicts: Vec<(u32, bool)> = acks.iter().map(|a| (a.id, a.accepted)).collect();
+        assert_eq!(
+            verdicts,
+            [
+                (0, false),
+                (0, false),
+                (11, false),
+                (12, false),
+                (13, false),
+                (14, true),
+                (21, true),
+                (0, false)
+            ]
+        );
+        for a in acks.iter().filter(|a| !a.accepted) {
+            assert!(!a.reason.is_empty(), "{a:?}");
+        }
+        assert!(
+            acks[0].reason.starts_with("malformed spacegrains_msgs/msg/DriveCommand"),
+            "{}",
+            acks[0].reason
+        );
+        assert!(acks[2].reason.contains("NaN"), "{}", acks[2].reason);
+        assert!(acks[3].reason.contains("piston = 7"), "{}", acks[3].reason);
+        let responses: Vec<(u64, SetDriveResponse)> =
+            s.responses.iter().map(|(t, b)| (*t, msgs::decode_cdr(b).unwrap())).collect();
+        assert_eq!(responses.len(), 2);
+        assert_eq!((responses[0].0, responses[0].1.id, responses[0].1.accepted), (1, 21, true));
+        assert_eq!((responses[1].0, responses[1].1.accepted), (2, false));
+        assert!(responses[1].1.reason.starts_with("malformed spacegrains_msgs/srv/SetDrive_Request"));
+        assert_eq!((fan.commands_received, fan.commands_rejected), (8, 6));
+        // Recorded: the five decodable commands (rejected ones included), not the malformed.
+        assert_eq!(fan.mcap.counts.get("/spacegrains/drive/command"), Some(&5));
+        assert_eq!(fan.mcap.counts.get("/spacegrains/drive/ack"), Some(&8));
+        drop(s);
+        fan.mcap.finish().unwrap();
+        let _ = std::fs::remove_file(path);
+    }
+
+    #[test]
+    fn a_failing_transport_loses_nothing_in_the_recording() {
+        let (mut inst, mut fan, seen, path) = setup("failing");
+        seen.lock().unwrap().fail_publish = true;
+        inst.run_until(0.01, &mut fan).unwrap();
+        let recorded: u64 = fan.mcap.counts.values().sum();
+        assert!(recorded > 20, "{recorded}");
+        let (_, _, errors) = fan.transport_stats()[0];
+        assert_eq!(errors, recorded, "every message offered, every failure counted");
+        fan.mcap.finish().unwrap();
+        let _ = std::fs::remove_file(path);
+    }
+
+    #[test]
+    fn realtime_pace_never_runs_ahead_of_the_wall_clock() {
+        let mut p = Pacer::new(Pace::Realtime, 0.0);
+        let t0 = Instant::now();
+        p.after_chunk(0.05);
+        assert!(t0.elapsed() >= Duration::from_millis(50));
+        assert!(p.state.real_time_factor <= 1.0 + 1e-9, "{:?}", p.state);
+        let mut m = Pacer::new(Pace::Max, 0.0);
+        let t1 = Instant::now();
+        m.after_chunk(10.0);
+        assert!(t1.elapsed() < Duration::from_secs(1));
+        assert!(m.state.real_time_factor > 10.0);
+    }
+}

@@ -127,14 +127,15 @@ fn declare_err(topic: &str, message: impl std::fmt::Display) -> BusError {
     BusError::Declare { transport: NAME, topic: topic.to_string(), message: message.to_string() }
 }
 
-/// The catalogue's QoS as ros2-client's. A full reliable send window waits at most 20 ms (in
-/// the worker, never in the caller).
+/// The catalogue's QoS as ros2-client's. A write that finds the reliable send window full
+/// fails at once (counted as a drop): the worker never waits on a slow reader, so that it keeps
+/// taking commands.
 fn qos(q: &msgs::QosProfile) -> ros2_client::QosProfile {
     use ros2_client::qos::{Durability as D, History as H, Liveliness, Reliability as R, WhenFull};
     ros2_client::QosProfile {
         reliability: match q.reliability {
             msgs::Reliability::Reliable => {
-                R::Reliable { when_full: WhenFull::Wait(Duration::from_millis(20)) }
+                R::Reliable { when_full: WhenFull::Fail }
             }
             msgs::Reliability::BestEffort => R::BestEffort,
         },
@@ -410,7 +411,7 @@ impl Worker {
                 Ok(m) => {
                     self.publish(m, counters);
                     let mut n = 0;
-                    while n < 256 && last_poll.elapsed() < Duration::from_millis(1) {
+                    while n < 64 && last_poll.elapsed() < Duration::from_millis(1) {
                         match out_rx.try_recv() {
                             Ok(m) => self.publish(m, counters),
                             Err(mpsc::TryRecvError::Empty) => break,

@@ -27,7 +27,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use msgs::catalogue::{Catalogue, Direction, TopicKey, TopicSpec};
+use msgs::catalogue::{Catalogue, Direction, Rate, TopicKey, TopicSpec};
 use ros2_client::dds::{Context, ContextOptions, Node, Publisher, Server, ServiceMapping, Subscription};
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId, ServiceTypeName};
 use serde::de::{SeqAccess, Visitor};
@@ -127,16 +127,29 @@ fn declare_err(topic: &str, message: impl std::fmt::Display) -> BusError {
     BusError::Declare { transport: NAME, topic: topic.to_string(), message: message.to_string() }
 }
 
-/// The catalogue's QoS as ros2-client's. A write that finds the reliable send window full
-/// fails at once (counted as a drop): the worker never waits on a slow reader, so that it keeps
-/// taking commands.
+/// The catalogue's QoS as ros2-client's, for an entry of rate `rate`. A write that finds the
+/// reliable send window full (a slow reader) fails at once for periodic telemetry (counted as a
+/// drop: the next sample follows anyway), and waits up to 50 ms for on-event topics (command
+/// acknowledgements, protocol events), which must not be lost to a burst. The worker never
+/// waits longer, so that it keeps taking commands (their reader holds 4096 samples).
+fn qos_for(q: &msgs::QosProfile, rate: Rate) -> ros2_client::QosProfile {
+    use ros2_client::qos::WhenFull;
+    let mut p = qos(q);
+    if let ros2_client::qos::Reliability::Reliable { when_full } = &mut p.reliability {
+        *when_full = match rate {
+            Rate::Periodic { .. } => WhenFull::Fail,
+            Rate::OnEvent => WhenFull::Wait(Duration::from_millis(50)),
+        };
+    }
+    p
+}
+
+/// The catalogue's QoS as ros2-client's (a full reliable send window fails the write).
 fn qos(q: &msgs::QosProfile) -> ros2_client::QosProfile {
     use ros2_client::qos::{Durability as D, History as H, Liveliness, Reliability as R, WhenFull};
     ros2_client::QosProfile {
         reliability: match q.reliability {
-            msgs::Reliability::Reliable => {
-                R::Reliable { when_full: WhenFull::Fail }
-            }
+            msgs::Reliability::Reliable => R::Reliable { when_full: WhenFull::Fail },
             msgs::Reliability::BestEffort => R::BestEffort,
         },
         durability: match q.durability {
@@ -203,7 +216,7 @@ fn ros_name(spec: &TopicSpec) -> Result<Name, BusError> {
 }
 
 fn create_publisher(node: &mut Node, spec: &TopicSpec) -> Result<Publisher<RawCdr>, BusError> {
-    let q = qos(&spec.qos);
+    let q = qos_for(&spec.qos, spec.rate);
     let topic = node
         .create_topic(&ros_name(spec)?, message_type(spec)?, &q)
         .map_err(|e| declare_err(&spec.name, format!("{e:?}")))?;
@@ -322,7 +335,7 @@ impl DdsTransport {
                     };
                     let server = match cat.get(TopicKey::DriveSet) {
                         Some(spec) => {
-                            let q = qos(&spec.qos);
+                            let q = qos_for(&spec.qos, Rate::OnEvent);
                             let s = node
                                 .create_server::<RawCdr, RawCdr>(
                                     mapping,

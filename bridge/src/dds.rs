@@ -312,7 +312,9 @@ impl DdsTransport {
         let depth = cfg.queue_depth.max(1);
         let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(depth);
         let (ctl_tx, ctl_rx) = mpsc::channel::<Control>();
-        let (in_tx, in_rx) = mpsc::sync_channel::<Incoming>(depth);
+        // Commands wait here until the node polls between engine chunks: room for bursts
+        // (16 × the outgoing depth; a command is ~100 bytes).
+        let (in_tx, in_rx) = mpsc::sync_channel::<Incoming>(depth.saturating_mul(16));
         let (ready_tx, ready_rx) = mpsc::channel::<Result<HashMap<TopicKey, usize>, BusError>>();
         let counters = Arc::new(Counters::default());
         let cfg2 = cfg.clone();

@@ -50,7 +50,7 @@ fn main() {
             tx.publish(&clock, 0, &tick).unwrap();
         }
         k += 1;
-        if k % 8 == 0 {
+        if k.is_multiple_of(8) {
             heard.clear();
             rx.recv(&mut heard, Duration::ZERO).unwrap();
             got += heard.len() as u64;

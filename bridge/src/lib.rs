@@ -5,6 +5,8 @@
 //! |---|---|
 //! | [`record`] | in-process MCAP recorder in the rosbag2 convention (ICD, "Recordings (MCAP)") |
 //! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
+//! | [`rmw_zenoh`] | rmw_zenoh's key expressions, liveliness tokens and attachment (always built) |
+//! | `zenoh` | the Zenoh transport and listener (cargo feature `zenoh`) |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
 
@@ -13,6 +15,9 @@
 pub mod bus;
 pub mod error;
 pub mod record;
+pub mod rmw_zenoh;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;

@@ -1,8 +1,11 @@
 //! Back-pressure of the Zenoh transport, inside a private loopback-only network namespace: the
 //! caller publishes 64 KiB camera frames as fast as it can for 2 s, first with no subscriber,
 //! then with a subscriber that never reads (a Python client whose callback never returns, so
-//! that its session stops reading the socket). In both cases `publish` returns within a small
-//! bound every time (the buffer is bounded and full means drop), the process's peak resident
+//! that its session stops reading the socket). In both cases `publish` does not wait on the
+//! network: its median call stays far below Zenoh's 1 ms wait-before-drop (what a `put` on a
+//! congested link costs) and no call comes near the seconds a blocking put would take, while
+//! preemption on a loaded machine may stretch a few calls (the buffer is bounded and full means
+//! drop); the process's peak resident
 //! set grows by a bounded amount (about the 64-frame buffer, 4 MiB, plus Zenoh's own queues,
 //! where gigabytes are offered), every offered message is either sent or counted as dropped,
 //! and with the stalled subscriber the drops are counted. Alone in its test binary, so that no
@@ -22,9 +25,12 @@ use zenoh_support::{in_private_netns, peer_config, repo_root, venv_python};
 
 const QUEUE_DEPTH: usize = 64;
 const FRAME_BYTES: usize = 64 * 1024;
-/// A `publish` call taking longer than this would be blocking (it only copies into the
-/// buffer); generous, for a loaded 2-core machine.
-const PUBLISH_BOUND: Duration = Duration::from_millis(250);
+/// No `publish` call may take this long: a put blocking on a congested link would (Zenoh
+/// closes such a link after seconds); preemption on a loaded machine stays well below.
+const PUBLISH_MAX: Duration = Duration::from_secs(2);
+/// The median `publish` call must be faster than this: a copy into the buffer takes
+/// microseconds, a put that waits before dropping (Zenoh's *drop* policy) takes 1 ms.
+const PUBLISH_MEDIAN: Duration = Duration::from_micros(500);
 /// Allowed growth of the peak resident set over one phase.
 const LIMIT_KIB: u64 = 96 * 1024;
 
@@ -35,9 +41,38 @@ fn vm_hwm_kib() -> u64 {
     line.split_whitespace().nth(1).unwrap().parse().unwrap()
 }
 
+/// Histogram of call durations: bucket `i` counts calls of [2^i, 2^(i+1)) µs (bucket 0: < 2 µs).
+#[derive(Default)]
+struct Latency {
+    buckets: [u64; 32],
+    max: Duration,
+}
+
+impl Latency {
+    fn add(&mut self, d: Duration) {
+        let us = d.as_micros().max(1) as u64;
+        let i = (63 - us.leading_zeros() as usize).min(31);
+        self.buckets[i] += 1;
+        self.max = self.max.max(d);
+    }
+
+    /// Upper edge of the bucket holding the `q` quantile.
+    fn quantile(&self, q: f64) -> Duration {
+        let total: u64 = self.buckets.iter().sum();
+        let mut seen = 0;
+        for (i, n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if seen as f64 >= q * total as f64 {
+                return Duration::from_micros(2u64 << i);
+            }
+        }
+        self.max
+    }
+}
+
 struct Phase {
     stats: TransportStats,
-    max_publish: Duration,
+    latency: Latency,
     growth_kib: u64,
     offered_bytes: u64,
 }
@@ -49,19 +84,19 @@ fn flood(mut transport: ZenohTransport, catalogue: &Catalogue, for_s: f64) -> Ph
     frame[..4].copy_from_slice(&[0, 1, 0, 0]);
     let before = vm_hwm_kib();
     let start = Instant::now();
-    let mut max_publish = Duration::ZERO;
+    let mut latency = Latency::default();
     let mut n = 0u64;
     while start.elapsed().as_secs_f64() < for_s {
         frame[4..12].copy_from_slice(&n.to_le_bytes());
         let t = Instant::now();
         transport.publish(image, n as i64, &frame).unwrap();
-        max_publish = max_publish.max(t.elapsed());
+        latency.add(t.elapsed());
         n += 1;
     }
     let stats = transport.shutdown(Duration::from_secs(5)).unwrap();
     Phase {
         stats,
-        max_publish,
+        latency,
         growth_kib: vm_hwm_kib().saturating_sub(before),
         offered_bytes: n * FRAME_BYTES as u64,
     }
@@ -69,16 +104,17 @@ fn flood(mut transport: ZenohTransport, catalogue: &Catalogue, for_s: f64) -> Ph
 
 fn check(name: &str, phase: &Phase) {
     let s = phase.stats;
+    let (median, p999, max) = (phase.latency.quantile(0.5), phase.latency.quantile(0.999), phase.latency.max);
     eprintln!(
-        "{name}: offered {} ({} MiB), sent {}, dropped {}, max publish {:?}, peak RSS growth {} KiB",
+        "{name}: offered {} ({} MiB), sent {}, dropped {}, publish median < {median:?}, p99.9 < {p999:?}, max {max:?}, peak RSS growth {} KiB",
         s.offered,
         phase.offered_bytes >> 20,
         s.sent,
         s.dropped,
-        phase.max_publish,
         phase.growth_kib
     );
-    assert!(phase.max_publish < PUBLISH_BOUND, "{name}: a publish call took {:?}", phase.max_publish);
+    assert!(median < PUBLISH_MEDIAN, "{name}: median publish call {median:?}");
+    assert!(max < PUBLISH_MAX, "{name}: a publish call took {max:?}");
     assert_eq!(s.offered, s.sent + s.dropped, "{name}: messages unaccounted for: {s:?}");
     assert!(phase.growth_kib < LIMIT_KIB, "{name}: peak RSS grew by {} KiB", phase.growth_kib);
 }

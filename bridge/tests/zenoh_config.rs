@@ -1,6 +1,7 @@
-//! Zenoh configuration handling (clear errors, never a panic, loopback only) and the
-//! transport → listener path with the shipped client config, each test inside its own private
-//! loopback-only network namespace.
+//! Zenoh configuration handling (clear errors, never a panic, loopback only), the transport →
+//! listener path with the shipped client config, and the twin's inputs as a plain Zenoh session
+//! sees them (bounded incoming buffer, malformed payloads handed over, queries without an
+//! attachment served), each test inside its own private loopback-only network namespace.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod zenoh_support;
@@ -171,6 +172,103 @@ fn listener_hears_the_transport_through_the_client_config() {
             assert_eq!(stats.offered, stats.sent + stats.dropped);
             // After shutdown the transport refuses to publish, with an error rather than a panic.
             assert!(transport.publish(&clock, 0, &state_cdr).is_err());
+        },
+    );
+}
+
+#[test]
+fn incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served() {
+    in_private_netns(
+        "incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served",
+        || {},
+        || {
+            use bridge::bus::Incoming;
+            use bridge::zenoh::topic_key;
+            use msgs::spacegrains_msgs::{DriveCommand, SetDriveRequest, SetDriveResponse};
+            use zenoh::Wait;
+
+            let catalogue = Catalogue::default();
+            let cfg = BusConfig { queue_depth: 4, ..bus() };
+            let mut transport =
+                ZenohTransport::open(&cfg, &peer_config("twin", 7452, &[]), &catalogue).unwrap();
+            // A plain Zenoh session (no rmw_zenoh attachment on anything it sends).
+            let raw = zenoh::open(zenoh::Config::from_file(peer_config("raw", 7453, &[7452])).unwrap())
+                .wait()
+                .unwrap();
+            let command_key = topic_key(0, catalogue.get(TopicKey::DriveCommand).unwrap()).unwrap();
+            let set_key = topic_key(0, catalogue.get(TopicKey::DriveSet).unwrap()).unwrap();
+            let command = |id| encode_cdr(&DriveCommand { id, ..DriveCommand::default() }).unwrap();
+
+            // Until the twin's subscription has reached the plain session.
+            let start = Instant::now();
+            while transport.stats().received == 0 {
+                raw.put(&command_key, command(1)).wait().unwrap();
+                std::thread::sleep(Duration::from_millis(20));
+                assert!(start.elapsed() < Duration::from_secs(20), "the command subscription never matched");
+            }
+            std::thread::sleep(Duration::from_millis(200));
+            let mut got = Vec::new();
+            transport.poll(&mut got).unwrap();
+            got.clear();
+            let before = transport.stats();
+
+            // 50 commands while the node does not poll: 4 are kept (the first 4), 46 discarded.
+            for id in 100..150 {
+                raw.put(&command_key, command(id)).wait().unwrap();
+            }
+            let start = Instant::now();
+            while transport.stats().received < before.received + 50 {
+                std::thread::sleep(Duration::from_millis(10));
+                assert!(start.elapsed() < Duration::from_secs(20), "{:?}", transport.stats());
+            }
+            transport.poll(&mut got).unwrap();
+            let ids: Vec<u32> = got
+                .iter()
+                .map(|m| match m {
+                    Incoming::Message { cdr, .. } => decode_cdr::<DriveCommand>(cdr).unwrap().id,
+                    other => panic!("{other:?}"),
+                })
+                .collect();
+            assert_eq!(ids, vec![100, 101, 102, 103]);
+            assert_eq!(transport.stats().discarded - before.discarded, 46);
+
+            // A malformed payload is handed over as it came: rejecting it is the node's job.
+            raw.put(&command_key, vec![1u8, 2, 3]).wait().unwrap();
+            got.clear();
+            let start = Instant::now();
+            while got.is_empty() && start.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_millis(10));
+                transport.poll(&mut got).unwrap();
+            }
+            assert!(matches!(&got[..], [Incoming::Message { cdr, .. }] if cdr == &[1, 2, 3]), "{got:?}");
+
+            // A query without attachment is served; the reply's attachment then has sequence 0
+            // and a zero GID.
+            let request = encode_cdr(&SetDriveRequest { id: 5, ..SetDriveRequest::default() }).unwrap();
+            let replies = raw.get(&set_key).payload(request.clone()).wait().unwrap();
+            got.clear();
+            let start = Instant::now();
+            while got.is_empty() && start.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_millis(10));
+                transport.poll(&mut got).unwrap();
+            }
+            let [Incoming::Request { cdr, token, .. }] = &got[..] else { panic!("{got:?}") };
+            assert_eq!(cdr, &request);
+            let response = SetDriveResponse {
+                id: 5,
+                accepted: false,
+                reason: "test".into(),
+                ..SetDriveResponse::default()
+            };
+            transport.respond(*token, &encode_cdr(&response).unwrap()).unwrap();
+            let reply = replies.recv_timeout(Duration::from_secs(10)).unwrap().expect("no reply");
+            let sample = reply.result().unwrap();
+            assert_eq!(decode_cdr::<SetDriveResponse>(&sample.payload().to_bytes()).unwrap(), response);
+            let attachment =
+                bridge::rmw_zenoh::Attachment::decode(&sample.attachment().unwrap().to_bytes()).unwrap();
+            assert_eq!((attachment.sequence_number, attachment.source_gid), (0, [0u8; 16]));
+            assert!(attachment.source_timestamp_ns > 1_600_000_000_000_000_000);
+            transport.shutdown(Duration::from_secs(2)).unwrap();
         },
     );
 }

@@ -7,6 +7,8 @@
 //! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
 //! | [`record_cmd`] | `bridge record`: what the bus carries, into MCAP |
 //! | `dds` | ROS 2 over DDS: `DdsTransport`, `DdsListener` (feature `dds`) |
+//! | [`rmw_zenoh`] | rmw_zenoh's key expressions, liveliness tokens and attachment (always built) |
+//! | `zenoh` | the Zenoh transport and listener (cargo feature `zenoh`) |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
 
@@ -18,6 +20,9 @@ pub mod dds;
 pub mod error;
 pub mod record;
 pub mod record_cmd;
+pub mod rmw_zenoh;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;

@@ -82,8 +82,7 @@ fn record(
         listeners.push(open_dds(&cfg, &catalogue)?);
     }
     if let Some(config) = zenoh {
-        // Wired at merge: bridge::zenoh::ZenohListener::open(&cfg, &config, &catalogue).
-        bail!("--zenoh {}: this build has no Zenoh listener", config.display());
+        listeners.push(open_zenoh(&cfg, &config, &catalogue)?);
     }
     if listeners.is_empty() {
         bail!("nothing to listen to: give --ros2 and/or --zenoh CONFIG");
@@ -124,4 +123,20 @@ fn open_dds(cfg: &BusConfig, catalogue: &Catalogue) -> Result<Box<dyn Listener>>
 #[cfg(not(feature = "dds"))]
 fn open_dds(_cfg: &BusConfig, _catalogue: &Catalogue) -> Result<Box<dyn Listener>> {
     bail!("--ros2: this bridge was built without the `dds` feature")
+}
+
+#[cfg(feature = "zenoh")]
+fn open_zenoh(cfg: &BusConfig, config: &std::path::Path, catalogue: &Catalogue) -> Result<Box<dyn Listener>> {
+    let l = bridge::zenoh::ZenohListener::open(cfg, config, catalogue)
+        .with_context(|| format!("--zenoh {}", config.display()))?;
+    Ok(Box::new(l))
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn open_zenoh(
+    _cfg: &BusConfig,
+    config: &std::path::Path,
+    _catalogue: &Catalogue,
+) -> Result<Box<dyn Listener>> {
+    bail!("--zenoh {}: this bridge was built without the `zenoh` feature", config.display())
 }

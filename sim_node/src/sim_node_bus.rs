@@ -1,6 +1,6 @@
 //! Opens the transports `sim_node run` was asked for (`--ros2`, `--zenoh CONFIG`).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use bridge::{BusConfig, Transport};
 use msgs::catalogue::Catalogue;
 
@@ -17,13 +17,29 @@ pub fn open_transports(bus: &BusArgs, catalogue: &Catalogue) -> Result<Vec<Box<d
         out.push(open_dds(&cfg, catalogue)?);
     }
     if let Some(config) = &bus.zenoh {
-        // Wired at merge: bridge::zenoh::ZenohTransport::open(&cfg, config, catalogue).
-        bail!(
-            "--zenoh {}: this build has no Zenoh transport (bridge::zenoh is not part of it)",
-            config.display()
-        );
+        out.push(open_zenoh(&cfg, config, catalogue)?);
     }
     Ok(out)
+}
+
+#[cfg(feature = "zenoh")]
+fn open_zenoh(
+    cfg: &BusConfig,
+    config: &std::path::Path,
+    catalogue: &Catalogue,
+) -> Result<Box<dyn Transport>> {
+    let t = bridge::zenoh::ZenohTransport::open(cfg, config, catalogue)
+        .with_context(|| format!("--zenoh {}", config.display()))?;
+    Ok(Box::new(t))
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn open_zenoh(
+    _cfg: &BusConfig,
+    config: &std::path::Path,
+    _catalogue: &Catalogue,
+) -> Result<Box<dyn Transport>> {
+    anyhow::bail!("--zenoh {}: this sim_node was built without the `zenoh` feature", config.display())
 }
 
 #[cfg(feature = "dds")]
@@ -34,5 +50,5 @@ fn open_dds(cfg: &BusConfig, catalogue: &Catalogue) -> Result<Box<dyn Transport>
 
 #[cfg(not(feature = "dds"))]
 fn open_dds(_cfg: &BusConfig, _catalogue: &Catalogue) -> Result<Box<dyn Transport>> {
-    bail!("--ros2: this sim_node was built without the `dds` feature")
+    anyhow::bail!("--ros2: this sim_node was built without the `dds` feature")
 }

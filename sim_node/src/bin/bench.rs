@@ -46,6 +46,24 @@ struct Args {
     /// Cache folder for warmed states.
     #[arg(long, default_value = "target/bench-cache")]
     cache: PathBuf,
+    /// Also print a hash of the final state's bits (positions, velocities, angular
+    /// velocities, orientations), to check that an engine change or the thread count leaves
+    /// the trajectory bit-identical.
+    #[arg(long)]
+    state_hash: bool,
+}
+
+/// FNV-1a over the bits of every grain's state.
+fn state_hash(e: &SoftSphereEngine) -> u64 {
+    let g = e.grains();
+    let words = g
+        .pos
+        .iter()
+        .chain(&g.vel)
+        .chain(&g.omega)
+        .flat_map(|v| [v.x, v.y, v.z])
+        .chain(g.orientation.iter().flat_map(|q| [q.w, q.i, q.j, q.k]));
+    words.fold(0xcbf2_9ce4_8422_2325_u64, |h, x| (h ^ x.to_bits()).wrapping_mul(0x100_0000_01b3))
 }
 
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
@@ -246,6 +264,13 @@ fn main() -> Result<()> {
                 e.memory_bytes() / n.max(1),
                 e.neighbor_pairs() as f64 / n.max(1) as f64
             );
+            if args.state_hash {
+                println!(
+                    "state_hash N={n} threads={threads} steps={} hash={:016x}",
+                    args.steps,
+                    state_hash(&e)
+                );
+            }
         }
     }
     Ok(())

@@ -21,6 +21,8 @@ struct Grid {
     /// CSR: grains of cell c are `order[start[c]..start[c + 1]]`.
     start: Vec<u32>,
     order: Vec<u32>,
+    /// Scratch of `fill`, kept so that a rebuild allocates nothing: each grain's cell.
+    cell_of: Vec<u32>,
 }
 
 impl Grid {
@@ -38,6 +40,7 @@ impl Grid {
             dims,
             start: vec![0; dims[0] * dims[1] * dims[2] + 1],
             order: Vec::new(),
+            cell_of: Vec::new(),
         }
     }
 
@@ -61,21 +64,54 @@ impl Grid {
 
     fn fill(&mut self, pos: &[Vector3<f64>]) {
         let ncell = self.start.len() - 1;
-        let mut count = vec![0u32; ncell + 1];
-        let cells: Vec<usize> = pos.iter().map(|r| self.index(self.coords(r))).collect();
-        for &c in &cells {
-            count[c + 1] += 1;
+        let mut cell_of = std::mem::take(&mut self.cell_of);
+        cell_of.clear();
+        cell_of.extend(pos.iter().map(|r| self.index(self.coords(r)) as u32));
+        // Counting sort by cell: grains of a cell stay in ascending index order.
+        let start = &mut self.start;
+        start.fill(0);
+        for &c in &cell_of {
+            start[c as usize + 1] += 1;
         }
         for c in 0..ncell {
-            count[c + 1] += count[c];
+            start[c + 1] += start[c];
         }
-        self.start.copy_from_slice(&count);
-        let mut next = count;
         self.order.clear();
         self.order.resize(pos.len(), 0);
-        for (i, &c) in cells.iter().enumerate() {
-            self.order[next[c] as usize] = i as u32;
-            next[c] += 1;
+        // Fill from the back with the end offsets, so that `start` ends up at the starts.
+        for (i, &c) in cell_of.iter().enumerate().rev() {
+            let slot = &mut start[c as usize + 1];
+            *slot -= 1;
+            self.order[*slot as usize] = i as u32;
+        }
+        // start[c + 1] now holds the start of cell c; shift back by one.
+        start.copy_within(1..=ncell, 0);
+        start[ncell] = pos.len() as u32;
+        self.cell_of = cell_of;
+    }
+
+    /// Appends to `out` every grain j ≠ i closer to grain i than R_i + R_j + skin, in the
+    /// order of the 27 surrounding cells (not sorted).
+    #[inline(always)]
+    fn scan(&self, i: usize, pos: &[Vector3<f64>], radius: &[f64], skin: f64, out: &mut Vec<u32>) {
+        let ri = pos[i];
+        let rad_i = radius[i] + skin;
+        let c = self.coords(&ri);
+        let lo = |k: usize| k.saturating_sub(1);
+        let (x0, x1) = (lo(c[0]), (c[0] + 1).min(self.dims[0] - 1));
+        for cz in lo(c[2])..=(c[2] + 1).min(self.dims[2] - 1) {
+            for cy in lo(c[1])..=(c[1] + 1).min(self.dims[1] - 1) {
+                // The cells x0..=x1 of one row are consecutive: one range of `order`.
+                let row = self.index([0, cy, cz]);
+                let (s, e) = (self.start[row + x0] as usize, self.start[row + x1 + 1] as usize);
+                for &j in &self.order[s..e] {
+                    let ju = j as usize;
+                    let cut = rad_i + radius[ju];
+                    if ju != i && (pos[ju] - ri).norm_squared() < cut * cut {
+                        out.push(j);
+                    }
+                }
+            }
         }
     }
 }
@@ -90,7 +126,13 @@ pub struct NeighborList {
     list: Vec<u32>,
     reference: Vec<Vector3<f64>>,
     builds: u64,
+    /// Per parallel chunk of a rebuild: its grains' lists and their cumulative lengths,
+    /// kept between rebuilds so that a rebuild allocates nothing once warm.
+    scratch: Vec<(Vec<u32>, Vec<u32>)>,
 }
+
+/// Smallest number of grains in one parallel chunk of a rebuild.
+const REBUILD_MIN_CHUNK: usize = 1024;
 
 impl NeighborList {
     /// A list for grains with radii up to `max_radius_m` in the box `lo..hi`, skin `skin_m`.
@@ -102,6 +144,7 @@ impl NeighborList {
             list: Vec::new(),
             reference: Vec::new(),
             builds: 0,
+            scratch: Vec::new(),
         }
     }
 
@@ -132,48 +175,33 @@ impl NeighborList {
             .reduce(|| 0.0, f64::max)
     }
 
-    /// Rebuilds the lists: pairs closer than R_i + R_j + skin.
+    /// Rebuilds the lists: pairs closer than R_i + R_j + skin. The lists do not depend on
+    /// how the grains are split between threads.
     pub fn rebuild(&mut self, pos: &[Vector3<f64>], radius: &[f64]) {
         self.grid.fill(pos);
+        let n = pos.len();
+        let chunk = (n / (2 * rayon::current_num_threads()).max(1)).max(REBUILD_MIN_CHUNK);
+        self.scratch.resize_with(n.div_ceil(chunk), Default::default);
         let grid = &self.grid;
         let skin = self.skin_m;
-        let per: Vec<Vec<u32>> = (0..pos.len())
-            .into_par_iter()
-            .with_min_len(256)
-            .map(|i| {
-                let ri = pos[i];
-                let c = grid.coords(&ri);
-                let mut out = Vec::new();
-                let lo = |k: usize| k.saturating_sub(1);
-                for cz in lo(c[2])..=(c[2] + 1).min(grid.dims[2] - 1) {
-                    for cy in lo(c[1])..=(c[1] + 1).min(grid.dims[1] - 1) {
-                        for cx in lo(c[0])..=(c[0] + 1).min(grid.dims[0] - 1) {
-                            let cell = grid.index([cx, cy, cz]);
-                            let (s, e) = (grid.start[cell] as usize, grid.start[cell + 1] as usize);
-                            for &j in &grid.order[s..e] {
-                                let ju = j as usize;
-                                if ju == i {
-                                    continue;
-                                }
-                                let cut = radius[i] + radius[ju] + skin;
-                                if (pos[ju] - ri).norm_squared() < cut * cut {
-                                    out.push(j);
-                                }
-                            }
-                        }
-                    }
-                }
-                out.sort_unstable();
-                out
-            })
-            .collect();
+        self.scratch.par_iter_mut().enumerate().for_each(|(c, (list, ends))| {
+            list.clear();
+            ends.clear();
+            for i in c * chunk..((c + 1) * chunk).min(n) {
+                let start = list.len();
+                grid.scan(i, pos, radius, skin, list);
+                list[start..].sort_unstable();
+                ends.push(list.len() as u32);
+            }
+        });
         self.offsets.clear();
-        self.offsets.reserve(pos.len() + 1);
+        self.offsets.reserve(n + 1);
         self.offsets.push(0);
         self.list.clear();
-        for v in &per {
-            self.list.extend_from_slice(v);
-            self.offsets.push(self.list.len() as u32);
+        for (list, ends) in &self.scratch {
+            let base = self.list.len() as u32;
+            self.offsets.extend(ends.iter().map(|&e| base + e));
+            self.list.extend_from_slice(list);
         }
         self.reference.clear();
         self.reference.extend_from_slice(pos);
@@ -198,5 +226,7 @@ impl NeighborList {
             + self.reference.capacity() * 24
             + self.grid.start.capacity() * 4
             + self.grid.order.capacity() * 4
+            + self.grid.cell_of.capacity() * 4
+            + self.scratch.iter().map(|(l, e)| (l.capacity() + e.capacity()) * 4).sum::<usize>()
     }
 }

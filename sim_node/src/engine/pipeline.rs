@@ -124,10 +124,21 @@ pub struct SoftSphereEngine {
     half_kick_pending: bool,
     /// Upper bound of any grain's displacement since the last neighbour build (Verlet).
     drift_bound_m: f64,
-    /// Wall positions (z_bottom, z_top, box dz) at the last neighbour build.
+    /// Upper bound of any grain's displacement since the near-wall flags were set (Verlet).
+    wall_drift_bound_m: f64,
+    /// Wall positions (z_bottom, z_top, box dz) when the near-wall flags were set.
     wall_ref_m: [f64; 3],
-    /// Per grain: 1 if a wall may come into contact before the next neighbour build.
+    /// Per grain: 1 if a wall may come into contact before the flags are next set.
     wall_near: Vec<u8>,
+    /// The near-wall flags must be set again before the next force pass (walls changed).
+    wall_near_stale: bool,
+    /// Grains with a neighbour in their list or a nearby wall, ascending: the only ones
+    /// that can feel a contact force until the lists or the flags are next rebuilt.
+    interacting: Vec<u32>,
+    /// `acc`/`alpha` of the grains not in `interacting` are stale and must be rewritten.
+    acc_stale: bool,
+    /// External acceleration held by `acc` of every grain not in `interacting`.
+    acc_g: Vector3<f64>,
     /// Verlet only: rotation vector ∫ω dt accumulated since the orientation was last updated.
     rot_acc: Vec<Vector3<f64>>,
     speed_limit_mps: f64,
@@ -232,8 +243,13 @@ impl SoftSphereEngine {
             forces_valid: false,
             half_kick_pending: false,
             drift_bound_m: 0.0,
+            wall_drift_bound_m: 0.0,
             wall_ref_m: [0.0; 3],
             wall_near: vec![1; n],
+            wall_near_stale: true,
+            interacting: Vec::new(),
+            acc_stale: true,
+            acc_g: Vector3::zeros(),
             rot_acc: vec![Vector3::zeros(); n],
             speed_limit_mps,
             z_extent_m,
@@ -308,6 +324,7 @@ impl SoftSphereEngine {
     pub fn walls_mut(&mut self) -> &mut Walls {
         self.finish_pending_kick_unchecked();
         self.forces_valid = false;
+        self.wall_near_stale = true;
         &mut self.walls
     }
 
@@ -500,22 +517,44 @@ impl SoftSphereEngine {
         (n / (2 * rayon::current_num_threads()).max(1)).max(MIN_CHUNK_GRAINS)
     }
 
-    /// Rebuilds the neighbour lists and the near-wall flags when a grain may have moved by
-    /// more than half the skin relative to another grain or to a wall: `grain_drift_m`
-    /// bounds any grain's displacement, and the walls' own displacement since the last build
-    /// is added (pistons move too).
-    fn maybe_rebuild(&mut self, grain_drift_m: f64, frame: &WallFrame) {
+    /// Rebuilds the neighbour lists when a grain may have moved by more than half the skin
+    /// (`pair_drift_m` bounds any grain's displacement since the last build: two grains
+    /// then close a gap of at most one skin), and sets the near-wall flags again when a
+    /// grain and a wall may together have closed one skin since the flags were set:
+    /// `wall_grain_drift_m` bounds the grains' displacement since then, and the walls' own
+    /// displacement is added (pistons move too). With `wall_grain_drift_m = None` (the thesis
+    /// scheme, which measures displacements from the lists' reference positions) both are
+    /// rebuilt together, when grain plus wall displacement exceeds half the skin.
+    fn maybe_rebuild(&mut self, pair_drift_m: f64, wall_grain_drift_m: Option<f64>, frame: &WallFrame) {
         let wall_drift = (frame.z_bottom_m - self.wall_ref_m[0])
             .abs()
             .max((frame.z_top_m - self.wall_ref_m[1]).abs())
             .max((frame.box_dz_m - self.wall_ref_m[2]).abs());
-        let d = grain_drift_m + wall_drift;
-        if self.neighbors.needs_rebuild(d * d) {
+        let skin = self.neighbors.skin_m();
+        let (pairs, walls) = match wall_grain_drift_m {
+            Some(w) => {
+                let pairs = self.neighbors.needs_rebuild(pair_drift_m * pair_drift_m);
+                let d = w + wall_drift;
+                (pairs, pairs || self.wall_near_stale || !(d <= skin))
+            }
+            None => {
+                let d = pair_drift_m + wall_drift;
+                let both = self.neighbors.needs_rebuild(d * d) || self.wall_near_stale;
+                (both, both)
+            }
+        };
+        if !pairs && !walls {
+            return;
+        }
+        let t0 = Instant::now();
+        if pairs {
             self.drift_bound_m = 0.0;
-            let t0 = Instant::now();
             self.neighbors.rebuild(&self.grains.pos, &self.grains.radius);
-            // A grain can only reach a wall before the next build if it is within one skin.
-            let skin = self.neighbors.skin_m();
+        }
+        if walls {
+            self.wall_drift_bound_m = 0.0;
+            // A grain can only reach a wall before the flags are next set if it is within
+            // one skin of it now.
             let (walls, g) = (&self.walls, &self.grains);
             self.wall_near.par_iter_mut().enumerate().with_min_len(1024).for_each(|(i, near)| {
                 let mut any = false;
@@ -523,11 +562,20 @@ impl SoftSphereEngine {
                 *near = any as u8;
             });
             self.wall_ref_m = [frame.z_bottom_m, frame.z_top_m, frame.box_dz_m];
-            self.counters.neighbor_s += t0.elapsed().as_secs_f64();
+            self.wall_near_stale = false;
         }
+        self.interacting.clear();
+        let (nl, near) = (&self.neighbors, &self.wall_near);
+        self.interacting.extend(
+            (0..near.len()).filter(|&i| near[i] != 0 || !nl.neighbors(i).is_empty()).map(|i| i as u32),
+        );
+        self.acc_stale = true;
+        self.counters.neighbor_s += t0.elapsed().as_secs_f64();
     }
 
     /// Contact forces at the current positions with the current velocities, into acc/alpha.
+    /// Only the grains in `interacting` can feel a contact; the others hold a = g, α = 0,
+    /// rewritten only after a rebuild or when g changes (the same bits as a full pass).
     fn compute_forces(&mut self, frame: &WallFrame, g: Vector3<f64>) {
         let t0 = Instant::now();
         let min_len = self.chunk_len();
@@ -536,6 +584,8 @@ impl SoftSphereEngine {
         let table = &self.table;
         let walls = &self.walls;
         let near = &self.wall_near;
+        let interacting = &self.interacting;
+        let full = self.acc_stale || self.acc_g != g;
         let chunks = grains.len().div_ceil(min_len.max(1));
         self.touching.resize_with(chunks, Vec::new);
         (self.acc.par_chunks_mut(min_len), self.alpha.par_chunks_mut(min_len), self.touching.par_iter_mut())
@@ -545,19 +595,27 @@ impl SoftSphereEngine {
                 touch.clear();
                 let base = c * min_len;
                 let end = base + acc.len();
-                let (inv_m, inv_i, near) =
-                    (&grains.inv_mass[base..end], &grains.inv_inertia[base..end], &near[base..end]);
-                for (k, (((a, al), (&im, &ii)), &nr)) in
-                    acc.iter_mut().zip(alpha.iter_mut()).zip(inv_m.iter().zip(inv_i)).zip(near).enumerate()
-                {
-                    let (f, m, touching) = grain_load(grains, nl, table, walls, frame, base + k, nr != 0);
-                    *a = f * im + g;
-                    *al = m * ii;
+                if full {
+                    for (a, al) in acc.iter_mut().zip(alpha.iter_mut()) {
+                        // 0 + g, as a full pass computes f/m + g with f = 0 (the same bits).
+                        *a = Vector3::zeros() + g;
+                        *al = Vector3::zeros();
+                    }
+                }
+                let lo = interacting.partition_point(|&i| (i as usize) < base);
+                let hi = interacting.partition_point(|&i| (i as usize) < end);
+                for &i in &interacting[lo..hi] {
+                    let i = i as usize;
+                    let (f, m, touching) = grain_load(grains, nl, table, walls, frame, i, near[i] != 0);
+                    acc[i - base] = f * grains.inv_mass[i] + g;
+                    alpha[i - base] = m * grains.inv_inertia[i];
                     if touching {
-                        touch.push((base + k) as u32);
+                        touch.push(i as u32);
                     }
                 }
             });
+        self.acc_stale = false;
+        self.acc_g = g;
         self.counters.forces_s += t0.elapsed().as_secs_f64();
     }
 
@@ -668,13 +726,14 @@ impl SoftSphereEngine {
     /// Velocity Verlet, dashpot and friction at the half-step velocity (PHYSICS.md §1.6 (b)).
     /// Leaves the velocities at the half step; the second half kick is fused into the next
     /// step's first pass or applied by [`Self::finish_pending_kick`].
+    #[allow(clippy::needless_range_loop)] // index loops over several flat arrays vectorise best
     fn step_verlet(&mut self) -> Result<(), EngineError> {
         let dt = self.dt_s;
         let h = 0.5 * dt;
         if !self.forces_valid {
             let t = self.time_s();
             let frame = self.walls.frame(t, t);
-            self.maybe_rebuild(f64::INFINITY, &frame);
+            self.maybe_rebuild(f64::INFINITY, Some(f64::INFINITY), &frame);
             let gvec = self.gravity_at(t);
             self.compute_forces(&frame, gvec);
             self.forces_valid = true;
@@ -705,49 +764,51 @@ impl SoftSphereEngine {
             .map(|(c, (r, v, w, q, rot, a, al, rad))| {
                 let base = c * min_len;
                 let mut chk = Check::OK;
-                // Component-wise passes over the chunk's flat f64 arrays (vectorised): the same
-                // arithmetic per element as the per-grain form, so results are bit-identical
-                // whatever the chunking.
-                {
-                    let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
-                    let af: &[f64] = bytemuck::cast_slice(a);
-                    let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
-                    let alf: &[f64] = bytemuck::cast_slice(al);
+                // One component-wise pass over the chunk's flat f64 arrays (vectorised): the
+                // same arithmetic per element as the per-grain form, so results are
+                // bit-identical whatever the chunking.
+                let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
+                let af: &[f64] = bytemuck::cast_slice(a);
+                let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
+                let alf: &[f64] = bytemuck::cast_slice(al);
+                let rf: &mut [f64] = bytemuck::cast_slice_mut(r);
+                let rotf: &mut [f64] = bytemuck::cast_slice_mut(rot);
+                let n3 = vf.len();
+                let (af, wf, alf, rf, rotf) =
+                    (&af[..n3], &mut wf[..n3], &alf[..n3], &mut rf[..n3], &mut rotf[..n3]);
+                if pending && !check_now {
+                    // Second half kick of the previous step, first half kick, drift.
+                    for k in 0..n3 {
+                        let vk = (vf[k] + af[k] * h) + af[k] * h;
+                        vf[k] = vk;
+                        rf[k] += vk * dt;
+                        let wk = (wf[k] + alf[k] * h) + alf[k] * h;
+                        wf[k] = wk;
+                        rotf[k] += wk * dt;
+                    }
+                } else {
                     if pending {
-                        for (x, y) in vf.iter_mut().zip(af) {
-                            *x += y * h;
-                        }
-                        for (x, y) in wf.iter_mut().zip(alf) {
-                            *x += y * h;
+                        for k in 0..n3 {
+                            vf[k] += af[k] * h;
+                            wf[k] += alf[k] * h;
                         }
                     }
-                }
-                if check_now {
-                    for k in 0..r.len() {
-                        chk = Check::merge(
-                            chk,
-                            check_grain(base + k, &r[k], &v[k], &w[k], rad[k], &frame_now, walls),
-                        );
+                    if check_now {
+                        let (v, w): (&[Vector3<f64>], &[Vector3<f64>]) =
+                            (bytemuck::cast_slice(vf), bytemuck::cast_slice(wf));
+                        for k in 0..r.len() {
+                            chk = Check::merge(
+                                chk,
+                                check_grain(base + k, &r[k], &v[k], &w[k], rad[k], &frame_now, walls),
+                            );
+                        }
                     }
-                }
-                {
-                    let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
-                    let af: &[f64] = bytemuck::cast_slice(a);
-                    let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
-                    let alf: &[f64] = bytemuck::cast_slice(al);
                     let rf: &mut [f64] = bytemuck::cast_slice_mut(r);
-                    let rotf: &mut [f64] = bytemuck::cast_slice_mut(rot);
-                    for (x, y) in vf.iter_mut().zip(af) {
-                        *x += y * h;
-                    }
-                    for (x, y) in wf.iter_mut().zip(alf) {
-                        *x += y * h;
-                    }
-                    for (x, y) in rf.iter_mut().zip(vf.iter()) {
-                        *x += y * dt;
-                    }
-                    for (x, y) in rotf.iter_mut().zip(wf.iter()) {
-                        *x += y * dt;
+                    for k in 0..n3 {
+                        vf[k] += af[k] * h;
+                        wf[k] += alf[k] * h;
+                        rf[k] += vf[k] * dt;
+                        rotf[k] += wf[k] * dt;
                     }
                 }
                 if rotate_now {
@@ -761,13 +822,15 @@ impl SoftSphereEngine {
             })
             .reduce(|| (0.0, Check::OK), |a, b| (a.0.max(b.0), Check::merge(a.1, b.1)));
         // Displacement bound since the last neighbour build: Σ max|v_half| dt.
-        self.drift_bound_m += max_v2.sqrt() * dt;
+        let drift = max_v2.sqrt() * dt;
+        self.drift_bound_m += drift;
+        self.wall_drift_bound_m += drift;
         self.half_kick_pending = false;
         self.counters.integrate_s += t0.elapsed().as_secs_f64();
         self.check(worst, t_now)?;
         let t_new = (self.step + 1) as f64 * dt;
         let frame = self.walls.frame(t_new, t_new - h);
-        self.maybe_rebuild(self.drift_bound_m, &frame);
+        self.maybe_rebuild(self.drift_bound_m, Some(self.wall_drift_bound_m), &frame);
         let gvec = self.gravity_at(t_new);
         self.compute_forces(&frame, gvec);
         self.collect_wall_data(&frame, t_new);
@@ -786,7 +849,7 @@ impl SoftSphereEngine {
             f64::INFINITY
         };
         let frame = self.walls.frame(t, t);
-        self.maybe_rebuild(drift, &frame);
+        self.maybe_rebuild(drift, None, &frame);
         let gvec = self.gravity_at(t);
         self.compute_forces(&frame, gvec);
         self.forces_valid = true;

@@ -535,7 +535,7 @@ impl SoftSphereEngine {
             Some(w) => {
                 let pairs = self.neighbors.needs_rebuild(pair_drift_m * pair_drift_m);
                 let d = w + wall_drift;
-                (pairs, pairs || self.wall_near_stale || !(d <= skin))
+                (pairs, pairs || self.wall_near_stale || d > skin || d.is_nan())
             }
             None => {
                 let d = pair_drift_m + wall_drift;

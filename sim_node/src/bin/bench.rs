@@ -262,7 +262,7 @@ fn main() -> Result<()> {
                 c.neighbor_s,
                 c.sensors_s,
                 e.memory_bytes() / n.max(1),
-                e.neighbor_pairs() as f64 / n.max(1) as f64
+                2.0 * e.neighbor_pairs() as f64 / n.max(1) as f64
             );
             if args.state_hash {
                 println!(

@@ -2,9 +2,9 @@
 //! rebuilt when any grain has moved more than half the skin since the last build
 //! (PHYSICS.md A23: any method that gives the same forces).
 //!
-//! Each grain keeps a *full* list (both i→j and j→i) in ascending order of j, so that every
-//! grain sums its own contact forces in a fixed order: the result is bit-identical
-//! whatever the number of threads.
+//! Each grain keeps a *half* list (partners j > i) in ascending order of j: each pair is
+//! computed once, and the engine sums every grain's contact forces in a fixed order
+//! (engine/pipeline.rs), so the result is bit-identical whatever the number of threads.
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -90,7 +90,7 @@ impl Grid {
         self.cell_of = cell_of;
     }
 
-    /// Appends to `out` every grain j ≠ i closer to grain i than R_i + R_j + skin, in the
+    /// Appends to `out` every grain j > i closer to grain i than R_i + R_j + skin, in the
     /// order of the 27 surrounding cells (not sorted).
     #[inline(always)]
     fn scan(&self, i: usize, pos: &[Vector3<f64>], radius: &[f64], skin: f64, out: &mut Vec<u32>) {
@@ -107,7 +107,7 @@ impl Grid {
                 for &j in &self.order[s..e] {
                     let ju = j as usize;
                     let cut = rad_i + radius[ju];
-                    if ju != i && (pos[ju] - ri).norm_squared() < cut * cut {
+                    if ju > i && (pos[ju] - ri).norm_squared() < cut * cut {
                         out.push(j);
                     }
                 }
@@ -175,7 +175,7 @@ impl NeighborList {
             .reduce(|| 0.0, f64::max)
     }
 
-    /// Rebuilds the lists: pairs closer than R_i + R_j + skin. The lists do not depend on
+    /// Rebuilds the lists: pairs (i < j) closer than R_i + R_j + skin. The lists do not depend on
     /// how the grains are split between threads.
     pub fn rebuild(&mut self, pos: &[Vector3<f64>], radius: &[f64]) {
         self.grid.fill(pos);
@@ -208,13 +208,13 @@ impl NeighborList {
         self.builds += 1;
     }
 
-    /// Neighbours of grain `i` (ascending).
+    /// Neighbours j > i of grain `i` (ascending).
     #[inline(always)]
     pub fn neighbors(&self, i: usize) -> &[u32] {
         &self.list[self.offsets[i] as usize..self.offsets[i + 1] as usize]
     }
 
-    /// Total number of stored (directed) pairs.
+    /// Total number of stored pairs (each once).
     pub fn pair_count(&self) -> usize {
         self.list.len()
     }

@@ -110,8 +110,12 @@ pub struct SoftSphereEngine {
     grains: Grains,
     acc: Vec<Vector3<f64>>,
     alpha: Vec<Vector3<f64>>,
-    /// Grains touching a wall in the last force pass, one list per parallel chunk, in order.
-    touching: Vec<Vec<u32>>,
+    /// Per parallel chunk of the force pass: its contacts, in grain order.
+    scratch: Vec<ForceScratch>,
+    /// This step's contact loads, sorted by (grain, summation key).
+    loads: Vec<Load>,
+    /// Grains whose `acc`/`alpha` hold a contact load (ascending).
+    loaded: Vec<u32>,
     walls: Walls,
     table: ContactTable,
     neighbors: NeighborList,
@@ -232,7 +236,9 @@ impl SoftSphereEngine {
             grains,
             acc: vec![Vector3::zeros(); n],
             alpha: vec![Vector3::zeros(); n],
-            touching: Vec::new(),
+            scratch: Vec::new(),
+            loads: Vec::new(),
+            loaded: Vec::new(),
             walls,
             table,
             neighbors,
@@ -370,7 +376,7 @@ impl SoftSphereEngine {
         self.impacts_dropped
     }
 
-    /// Directed pairs in the current neighbour lists (each contact pair counted twice).
+    /// Pairs in the current neighbour lists (each pair once: the lists are half lists).
     pub fn neighbor_pairs(&self) -> usize {
         self.neighbors.pair_count()
     }
@@ -388,7 +394,9 @@ impl SoftSphereEngine {
         let v3 = std::mem::size_of::<Vector3<f64>>();
         self.grains.memory_bytes()
             + (self.acc.capacity() + self.alpha.capacity()) * v3
-            + self.touching.iter().map(|t| t.capacity() * 4).sum::<usize>()
+            + self.scratch.iter().map(ForceScratch::memory_bytes).sum::<usize>()
+            + self.loads.capacity() * std::mem::size_of::<Load>()
+            + self.loaded.capacity() * 4
             + self.neighbors.memory_bytes()
             + (self.active.capacity() + self.next_active.capacity()) * std::mem::size_of::<ActiveEpisode>()
             + self.wall_contacts.capacity() * std::mem::size_of::<WallContact>()
@@ -574,46 +582,80 @@ impl SoftSphereEngine {
     }
 
     /// Contact forces at the current positions with the current velocities, into acc/alpha.
-    /// Only the grains in `interacting` can feel a contact; the others hold a = g, α = 0,
-    /// rewritten only after a rebuild or when g changes (the same bits as a full pass).
+    ///
+    /// Each pair in contact is computed once, from the half list (j > i); grain j gets the
+    /// exact negation of the force on i and its own torque, which are the bits a j-side
+    /// computation gives (IEEE negation, commutative sums). Every grain then sums its loads
+    /// in the fixed order partner ascending, then walls, starting from zero: the same
+    /// arithmetic as summing over a full list, whatever the number of threads. Grains without
+    /// a load hold a = g, α = 0, rewritten only after a rebuild or when g changes.
     fn compute_forces(&mut self, frame: &WallFrame, g: Vector3<f64>) {
         let t0 = Instant::now();
         let min_len = self.chunk_len();
+        let n = self.grains.len();
         let grains = &self.grains;
         let nl = &self.neighbors;
         let table = &self.table;
         let walls = &self.walls;
         let near = &self.wall_near;
         let interacting = &self.interacting;
-        let full = self.acc_stale || self.acc_g != g;
-        let chunks = grains.len().div_ceil(min_len.max(1));
-        self.touching.resize_with(chunks, Vec::new);
-        (self.acc.par_chunks_mut(min_len), self.alpha.par_chunks_mut(min_len), self.touching.par_iter_mut())
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(c, (acc, alpha, touch))| {
-                touch.clear();
-                let base = c * min_len;
-                let end = base + acc.len();
-                if full {
-                    for (a, al) in acc.iter_mut().zip(alpha.iter_mut()) {
-                        // 0 + g, as a full pass computes f/m + g with f = 0 (the same bits).
-                        *a = Vector3::zeros() + g;
-                        *al = Vector3::zeros();
-                    }
-                }
-                let lo = interacting.partition_point(|&i| (i as usize) < base);
-                let hi = interacting.partition_point(|&i| (i as usize) < end);
-                for &i in &interacting[lo..hi] {
-                    let i = i as usize;
-                    let (f, m, touching) = grain_load(grains, nl, table, walls, frame, i, near[i] != 0);
-                    acc[i - base] = f * grains.inv_mass[i] + g;
-                    alpha[i - base] = m * grains.inv_inertia[i];
-                    if touching {
-                        touch.push(i as u32);
-                    }
-                }
-            });
+        self.scratch.resize_with(n.div_ceil(min_len.max(1)), ForceScratch::default);
+        self.scratch.par_iter_mut().enumerate().for_each(|(c, sc)| {
+            sc.clear();
+            let (base, end) = (c * min_len, ((c + 1) * min_len).min(n));
+            let lo = interacting.partition_point(|&i| (i as usize) < base);
+            let hi = interacting.partition_point(|&i| (i as usize) < end);
+            for &i in &interacting[lo..hi] {
+                grain_contacts(grains, nl, table, walls, frame, i as usize, near[i as usize] != 0, sc);
+            }
+        });
+        // Every load, keyed so that each grain sums in the order of a full-list pass.
+        self.loads.clear();
+        for sc in &self.scratch {
+            for pc in &sc.pairs {
+                self.loads.push(Load {
+                    grain: pc.i,
+                    key: u64::from(pc.j),
+                    force: pc.force_i,
+                    torque: pc.torque_i,
+                });
+                self.loads.push(Load {
+                    grain: pc.j,
+                    key: u64::from(pc.i),
+                    force: -pc.force_i,
+                    torque: pc.torque_j,
+                });
+            }
+            self.loads.extend_from_slice(&sc.walls);
+        }
+        self.loads.sort_unstable_by_key(|l| (l.grain, l.key));
+        let (acc, alpha) = (&mut self.acc, &mut self.alpha);
+        if self.acc_stale || self.acc_g != g {
+            // 0 + g, as summing no load gives f/m + g with f = 0 (the same bits).
+            acc.par_iter_mut().with_min_len(min_len).for_each(|a| *a = Vector3::zeros() + g);
+            alpha.par_iter_mut().with_min_len(min_len).for_each(|a| *a = Vector3::zeros());
+        } else {
+            for &i in &self.loaded {
+                acc[i as usize] = Vector3::zeros() + g;
+                alpha[i as usize] = Vector3::zeros();
+            }
+        }
+        self.loaded.clear();
+        let g_ = &self.grains;
+        for group in self.loads.chunk_by(|a, b| a.grain == b.grain) {
+            let i = group[0].grain as usize;
+            let mut f = Vector3::zeros();
+            let mut m = Vector3::zeros();
+            for l in group {
+                f += l.force;
+                m += l.torque;
+            }
+            if let (Some(a), Some(al)) = (acc.get_mut(i), alpha.get_mut(i)) {
+                *a = f * g_.inv_mass[i] + g;
+                *al = m * g_.inv_inertia[i];
+            }
+            self.loaded.push(i as u32);
+        }
         self.acc_stale = false;
         self.acc_g = g;
         self.counters.forces_s += t0.elapsed().as_secs_f64();
@@ -629,7 +671,7 @@ impl SoftSphereEngine {
             *f = Vector3::zeros();
         }
         let g = &self.grains;
-        for &i in self.touching.iter().flatten() {
+        for &i in self.scratch.iter().flat_map(|sc| &sc.touching) {
             let i = i as usize;
             let (r, v, w, rad) = (g.pos[i], g.vel[i], g.omega[i], g.radius[i]);
             let p = self.table.wall(g.species[i]);
@@ -944,9 +986,55 @@ fn finish_pass_check_only(g: &Grains, frame: &WallFrame, walls: &Walls, min_len:
         .reduce(|| Check::OK, Check::merge)
 }
 
-/// Sum of contact forces and torques on grain `i` and whether it touches a wall.
+/// A grain–grain contact (i < j) found by the force pass.
+#[derive(Clone, Copy, Debug)]
+struct PairContact {
+    i: u32,
+    j: u32,
+    /// Force on i (the force on j is its negation).
+    force_i: Vector3<f64>,
+    torque_i: Vector3<f64>,
+    torque_j: Vector3<f64>,
+}
+
+/// One term of a grain's load, summed in ascending `key` order: the partner's index for a
+/// grain, 2³² + the wall's rank in [`for_each_wall_contact`] for a wall (walls last).
+#[derive(Clone, Copy, Debug)]
+struct Load {
+    grain: u32,
+    key: u64,
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+}
+
+/// Contacts found by one parallel chunk of the force pass.
+#[derive(Clone, Debug, Default)]
+struct ForceScratch {
+    pairs: Vec<PairContact>,
+    walls: Vec<Load>,
+    /// Grains touching a wall, ascending.
+    touching: Vec<u32>,
+}
+
+impl ForceScratch {
+    fn clear(&mut self) {
+        self.pairs.clear();
+        self.walls.clear();
+        self.touching.clear();
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.pairs.capacity() * std::mem::size_of::<PairContact>()
+            + self.walls.capacity() * std::mem::size_of::<Load>()
+            + self.touching.capacity() * 4
+    }
+}
+
+/// The contacts of grain `i` with its half-list partners j > i and, if it is near one,
+/// with the walls, appended to `out`.
 #[inline(always)]
-fn grain_load(
+#[allow(clippy::too_many_arguments)]
+fn grain_contacts(
     g: &Grains,
     nl: &NeighborList,
     table: &ContactTable,
@@ -954,52 +1042,55 @@ fn grain_load(
     frame: &WallFrame,
     i: usize,
     near_wall: bool,
-) -> (Vector3<f64>, Vector3<f64>, bool) {
-    let mut f = Vector3::zeros();
-    let mut m = Vector3::zeros();
-    let neighbours = nl.neighbors(i);
-    if neighbours.is_empty() && !near_wall {
-        return (f, m, false);
-    }
+    out: &mut ForceScratch,
+) {
     let ri = g.pos[i];
     let vi = g.vel[i];
     let wi = g.omega[i];
     let rad_i = g.radius[i];
     let si = g.species[i];
-    for &j in neighbours {
-        let j = j as usize;
-        let d = ri - g.pos[j];
-        let sum_r = rad_i + g.radius[j];
+    for &j in nl.neighbors(i) {
+        let ju = j as usize;
+        let d = ri - g.pos[ju];
+        let rad_j = g.radius[ju];
+        let sum_r = rad_i + rad_j;
         let d2 = d.norm_squared();
         if d2 >= sum_r * sum_r {
             continue;
         }
         let dist = d2.sqrt();
-        let p = table.pair(si, g.species[j]);
-        let cf = contact_force(
-            d,
-            dist,
-            dist - sum_r,
-            rad_i,
-            vi - g.vel[j],
-            wi * rad_i + g.omega[j] * g.radius[j],
-            p,
-        );
-        f += cf.force_n;
-        m += cf.torque_nm;
+        let p = table.pair(si, g.species[ju]);
+        let cf =
+            contact_force(d, dist, dist - sum_r, rad_i, vi - g.vel[ju], wi * rad_i + g.omega[ju] * rad_j, p);
+        // What contact_force computes from j's side: n and F exactly negated.
+        let (n_j, f_j) = (-cf.normal, -cf.force_n);
+        out.pairs.push(PairContact {
+            i: i as u32,
+            j,
+            force_i: cf.force_n,
+            torque_i: cf.torque_nm,
+            torque_j: (n_j * (-rad_j)).cross(&f_j),
+        });
     }
-    let mut touching = false;
     if !near_wall {
-        return (f, m, touching);
+        return;
     }
     let pw = table.wall(si);
+    let mut rank = 0u64;
+    let before = out.walls.len();
     for_each_wall_contact(walls, frame, &ri, rad_i, |t| {
         let cf = contact_force(t.d, t.dist_m, t.overlap_m, rad_i, vi - t.wall_velocity_mps, wi * rad_i, pw);
-        f += cf.force_n;
-        m += cf.torque_nm;
-        touching = true;
+        out.walls.push(Load {
+            grain: i as u32,
+            key: (1 << 32) + rank,
+            force: cf.force_n,
+            torque: cf.torque_nm,
+        });
+        rank += 1;
     });
-    (f, m, touching)
+    if out.walls.len() > before {
+        out.touching.push(i as u32);
+    }
 }
 
 /// Rotation quaternion by |ω| dt/2 about ω̂ (eqs 2.27–2.28: cos(|ω|dt/4), ω̂ sin(|ω|dt/4)).

@@ -124,6 +124,8 @@ pub struct NeighborList {
     /// CSR offsets: neighbours of i are `list[offsets[i]..offsets[i + 1]]`.
     offsets: Vec<u32>,
     list: Vec<u32>,
+    /// The same pairs as (i, j), in the order of the lists: the force pass walks these.
+    pairs: Vec<[u32; 2]>,
     reference: Vec<Vector3<f64>>,
     builds: u64,
     /// Per parallel chunk of a rebuild: its grains' lists and their cumulative lengths,
@@ -142,6 +144,7 @@ impl NeighborList {
             skin_m,
             offsets: vec![0],
             list: Vec::new(),
+            pairs: Vec::new(),
             reference: Vec::new(),
             builds: 0,
             scratch: Vec::new(),
@@ -203,6 +206,10 @@ impl NeighborList {
             self.offsets.extend(ends.iter().map(|&e| base + e));
             self.list.extend_from_slice(list);
         }
+        self.pairs.clear();
+        for (i, w) in self.offsets.windows(2).enumerate() {
+            self.pairs.extend(self.list[w[0] as usize..w[1] as usize].iter().map(|&j| [i as u32, j]));
+        }
         self.reference.clear();
         self.reference.extend_from_slice(pos);
         self.builds += 1;
@@ -214,6 +221,12 @@ impl NeighborList {
         &self.list[self.offsets[i] as usize..self.offsets[i + 1] as usize]
     }
 
+    /// Every listed pair (i, j), i < j, ordered by i then j.
+    #[inline(always)]
+    pub fn pairs(&self) -> &[[u32; 2]] {
+        &self.pairs
+    }
+
     /// Total number of stored pairs (each once).
     pub fn pair_count(&self) -> usize {
         self.list.len()
@@ -223,6 +236,7 @@ impl NeighborList {
     pub fn memory_bytes(&self) -> usize {
         self.list.capacity() * 4
             + self.offsets.capacity() * 4
+            + self.pairs.capacity() * 8
             + self.reference.capacity() * 24
             + self.grid.start.capacity() * 4
             + self.grid.order.capacity() * 4

@@ -136,12 +136,11 @@ pub struct SoftSphereEngine {
     wall_near: Vec<u8>,
     /// The near-wall flags must be set again before the next force pass (walls changed).
     wall_near_stale: bool,
-    /// Grains with a neighbour in their list or a nearby wall, ascending: the only ones
-    /// that can feel a contact force until the lists or the flags are next rebuilt.
-    interacting: Vec<u32>,
-    /// `acc`/`alpha` of the grains not in `interacting` are stale and must be rewritten.
+    /// Grains with `wall_near` set, ascending.
+    near_list: Vec<u32>,
+    /// `acc`/`alpha` of the grains without a contact load are stale and must be rewritten.
     acc_stale: bool,
-    /// External acceleration held by `acc` of every grain not in `interacting`.
+    /// External acceleration held by `acc` of every grain without a contact load.
     acc_g: Vector3<f64>,
     /// Verlet only: rotation vector ∫ω dt accumulated since the orientation was last updated.
     rot_acc: Vec<Vector3<f64>>,
@@ -253,7 +252,7 @@ impl SoftSphereEngine {
             wall_ref_m: [0.0; 3],
             wall_near: vec![1; n],
             wall_near_stale: true,
-            interacting: Vec::new(),
+            near_list: Vec::new(),
             acc_stale: true,
             acc_g: Vector3::zeros(),
             rot_acc: vec![Vector3::zeros(); n],
@@ -572,11 +571,11 @@ impl SoftSphereEngine {
             self.wall_ref_m = [frame.z_bottom_m, frame.z_top_m, frame.box_dz_m];
             self.wall_near_stale = false;
         }
-        self.interacting.clear();
-        let (nl, near) = (&self.neighbors, &self.wall_near);
-        self.interacting.extend(
-            (0..near.len()).filter(|&i| near[i] != 0 || !nl.neighbors(i).is_empty()).map(|i| i as u32),
-        );
+        if walls {
+            self.near_list.clear();
+            let near = &self.wall_near;
+            self.near_list.extend((0..near.len()).filter(|&i| near[i] != 0).map(|i| i as u32));
+        }
         self.acc_stale = true;
         self.counters.neighbor_s += t0.elapsed().as_secs_f64();
     }
@@ -597,16 +596,19 @@ impl SoftSphereEngine {
         let nl = &self.neighbors;
         let table = &self.table;
         let walls = &self.walls;
-        let near = &self.wall_near;
-        let interacting = &self.interacting;
-        self.scratch.resize_with(n.div_ceil(min_len.max(1)), ForceScratch::default);
+        let near_list = &self.near_list;
+        let pairs = nl.pairs();
+        // Chunk c takes the c-th share of the pair list and of the near-wall grains.
+        let chunks = n.div_ceil(min_len.max(1));
+        let pair_len = pairs.len().div_ceil(chunks.max(1)).max(1);
+        let near_len = near_list.len().div_ceil(chunks.max(1)).max(1);
+        self.scratch.resize_with(chunks, ForceScratch::default);
         self.scratch.par_iter_mut().enumerate().for_each(|(c, sc)| {
             sc.clear();
-            let (base, end) = (c * min_len, ((c + 1) * min_len).min(n));
-            let lo = interacting.partition_point(|&i| (i as usize) < base);
-            let hi = interacting.partition_point(|&i| (i as usize) < end);
-            for &i in &interacting[lo..hi] {
-                grain_contacts(grains, nl, table, walls, frame, i as usize, near[i as usize] != 0, sc);
+            let share = |len: usize, total: usize| (c * len).min(total)..((c + 1) * len).min(total);
+            pair_contacts(grains, table, &pairs[share(pair_len, pairs.len())], sc);
+            for &i in &near_list[share(near_len, near_list.len())] {
+                wall_contacts(grains, table, walls, frame, i as usize, sc);
             }
         });
         // Every load, keyed so that each grain sums in the order of a full-list pass.
@@ -1030,52 +1032,50 @@ impl ForceScratch {
     }
 }
 
-/// The contacts of grain `i` with its half-list partners j > i and, if it is near one,
-/// with the walls, appended to `out`.
+/// The contacts among the listed pairs (i < j), appended to `out` in list order.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn grain_contacts(
-    g: &Grains,
-    nl: &NeighborList,
-    table: &ContactTable,
-    walls: &Walls,
-    frame: &WallFrame,
-    i: usize,
-    near_wall: bool,
-    out: &mut ForceScratch,
-) {
-    let ri = g.pos[i];
-    let vi = g.vel[i];
-    let wi = g.omega[i];
-    let rad_i = g.radius[i];
-    let si = g.species[i];
-    for &j in nl.neighbors(i) {
-        let ju = j as usize;
-        let d = ri - g.pos[ju];
-        let rad_j = g.radius[ju];
+fn pair_contacts(g: &Grains, table: &ContactTable, pairs: &[[u32; 2]], out: &mut ForceScratch) {
+    for &[i, j] in pairs {
+        let (iu, ju) = (i as usize, j as usize);
+        let (Some(ri), Some(rj), Some(&rad_i), Some(&rad_j)) =
+            (g.pos.get(iu), g.pos.get(ju), g.radius.get(iu), g.radius.get(ju))
+        else {
+            continue;
+        };
+        let d = ri - rj;
         let sum_r = rad_i + rad_j;
         let d2 = d.norm_squared();
         if d2 >= sum_r * sum_r {
             continue;
         }
         let dist = d2.sqrt();
-        let p = table.pair(si, g.species[ju]);
-        let cf =
-            contact_force(d, dist, dist - sum_r, rad_i, vi - g.vel[ju], wi * rad_i + g.omega[ju] * rad_j, p);
+        let p = table.pair(g.species[iu], g.species[ju]);
+        let rw = g.omega[iu] * rad_i + g.omega[ju] * rad_j;
+        let cf = contact_force(d, dist, dist - sum_r, rad_i, g.vel[iu] - g.vel[ju], rw, p);
         // What contact_force computes from j's side: n and F exactly negated.
         let (n_j, f_j) = (-cf.normal, -cf.force_n);
         out.pairs.push(PairContact {
-            i: i as u32,
+            i,
             j,
             force_i: cf.force_n,
             torque_i: cf.torque_nm,
             torque_j: (n_j * (-rad_j)).cross(&f_j),
         });
     }
-    if !near_wall {
-        return;
-    }
-    let pw = table.wall(si);
+}
+
+/// The wall contacts of grain `i`, appended to `out` in wall order.
+#[inline(always)]
+fn wall_contacts(
+    g: &Grains,
+    table: &ContactTable,
+    walls: &Walls,
+    frame: &WallFrame,
+    i: usize,
+    out: &mut ForceScratch,
+) {
+    let (ri, vi, wi, rad_i) = (g.pos[i], g.vel[i], g.omega[i], g.radius[i]);
+    let pw = table.wall(g.species[i]);
     let mut rank = 0u64;
     let before = out.walls.len();
     for_each_wall_contact(walls, frame, &ri, rad_i, |t| {

@@ -861,7 +861,14 @@ impl SoftSphereEngine {
                         *rk = Vector3::zeros();
                     }
                 }
-                let max_v2 = v.iter().map(|x| x.x * x.x + x.y * x.y + x.z * x.z).fold(0.0, f64::max);
+                // max as a compare-and-select (NaN ignored, like f64::max), which vectorises.
+                let max_v2 = v.iter().map(|x| x.x * x.x + x.y * x.y + x.z * x.z).fold(0.0, |m, v2| {
+                    if v2 > m {
+                        v2
+                    } else {
+                        m
+                    }
+                });
                 (max_v2, chk)
             })
             .reduce(|| (0.0, Check::OK), |a, b| (a.0.max(b.0), Check::merge(a.1, b.1)));

@@ -110,8 +110,12 @@ pub struct SoftSphereEngine {
     grains: Grains,
     acc: Vec<Vector3<f64>>,
     alpha: Vec<Vector3<f64>>,
-    /// Grains touching a wall in the last force pass, one list per parallel chunk, in order.
-    touching: Vec<Vec<u32>>,
+    /// Per parallel chunk of the force pass: its contacts, in grain order.
+    scratch: Vec<ForceScratch>,
+    /// This step's contact loads, sorted by (grain, summation key).
+    loads: Vec<Load>,
+    /// Grains whose `acc`/`alpha` hold a contact load (ascending).
+    loaded: Vec<u32>,
     walls: Walls,
     table: ContactTable,
     neighbors: NeighborList,
@@ -124,10 +128,20 @@ pub struct SoftSphereEngine {
     half_kick_pending: bool,
     /// Upper bound of any grain's displacement since the last neighbour build (Verlet).
     drift_bound_m: f64,
-    /// Wall positions (z_bottom, z_top, box dz) at the last neighbour build.
+    /// Upper bound of any grain's displacement since the near-wall flags were set (Verlet).
+    wall_drift_bound_m: f64,
+    /// Wall positions (z_bottom, z_top, box dz) when the near-wall flags were set.
     wall_ref_m: [f64; 3],
-    /// Per grain: 1 if a wall may come into contact before the next neighbour build.
+    /// Per grain: 1 if a wall may come into contact before the flags are next set.
     wall_near: Vec<u8>,
+    /// The near-wall flags must be set again before the next force pass (walls changed).
+    wall_near_stale: bool,
+    /// Grains with `wall_near` set, ascending.
+    near_list: Vec<u32>,
+    /// `acc`/`alpha` of the grains without a contact load are stale and must be rewritten.
+    acc_stale: bool,
+    /// External acceleration held by `acc` of every grain without a contact load.
+    acc_g: Vector3<f64>,
     /// Verlet only: rotation vector ∫ω dt accumulated since the orientation was last updated.
     rot_acc: Vec<Vector3<f64>>,
     speed_limit_mps: f64,
@@ -221,7 +235,9 @@ impl SoftSphereEngine {
             grains,
             acc: vec![Vector3::zeros(); n],
             alpha: vec![Vector3::zeros(); n],
-            touching: Vec::new(),
+            scratch: Vec::new(),
+            loads: Vec::new(),
+            loaded: Vec::new(),
             walls,
             table,
             neighbors,
@@ -232,8 +248,13 @@ impl SoftSphereEngine {
             forces_valid: false,
             half_kick_pending: false,
             drift_bound_m: 0.0,
+            wall_drift_bound_m: 0.0,
             wall_ref_m: [0.0; 3],
             wall_near: vec![1; n],
+            wall_near_stale: true,
+            near_list: Vec::new(),
+            acc_stale: true,
+            acc_g: Vector3::zeros(),
             rot_acc: vec![Vector3::zeros(); n],
             speed_limit_mps,
             z_extent_m,
@@ -308,6 +329,7 @@ impl SoftSphereEngine {
     pub fn walls_mut(&mut self) -> &mut Walls {
         self.finish_pending_kick_unchecked();
         self.forces_valid = false;
+        self.wall_near_stale = true;
         &mut self.walls
     }
 
@@ -353,7 +375,7 @@ impl SoftSphereEngine {
         self.impacts_dropped
     }
 
-    /// Directed pairs in the current neighbour lists (each contact pair counted twice).
+    /// Pairs in the current neighbour lists (each pair once: the lists are half lists).
     pub fn neighbor_pairs(&self) -> usize {
         self.neighbors.pair_count()
     }
@@ -371,7 +393,9 @@ impl SoftSphereEngine {
         let v3 = std::mem::size_of::<Vector3<f64>>();
         self.grains.memory_bytes()
             + (self.acc.capacity() + self.alpha.capacity()) * v3
-            + self.touching.iter().map(|t| t.capacity() * 4).sum::<usize>()
+            + self.scratch.iter().map(ForceScratch::memory_bytes).sum::<usize>()
+            + self.loads.capacity() * std::mem::size_of::<Load>()
+            + self.loaded.capacity() * 4
             + self.neighbors.memory_bytes()
             + (self.active.capacity() + self.next_active.capacity()) * std::mem::size_of::<ActiveEpisode>()
             + self.wall_contacts.capacity() * std::mem::size_of::<WallContact>()
@@ -500,22 +524,44 @@ impl SoftSphereEngine {
         (n / (2 * rayon::current_num_threads()).max(1)).max(MIN_CHUNK_GRAINS)
     }
 
-    /// Rebuilds the neighbour lists and the near-wall flags when a grain may have moved by
-    /// more than half the skin relative to another grain or to a wall: `grain_drift_m`
-    /// bounds any grain's displacement, and the walls' own displacement since the last build
-    /// is added (pistons move too).
-    fn maybe_rebuild(&mut self, grain_drift_m: f64, frame: &WallFrame) {
+    /// Rebuilds the neighbour lists when a grain may have moved by more than half the skin
+    /// (`pair_drift_m` bounds any grain's displacement since the last build: two grains
+    /// then close a gap of at most one skin), and sets the near-wall flags again when a
+    /// grain and a wall may together have closed one skin since the flags were set:
+    /// `wall_grain_drift_m` bounds the grains' displacement since then, and the walls' own
+    /// displacement is added (pistons move too). With `wall_grain_drift_m = None` (the thesis
+    /// scheme, which measures displacements from the lists' reference positions) both are
+    /// rebuilt together, when grain plus wall displacement exceeds half the skin.
+    fn maybe_rebuild(&mut self, pair_drift_m: f64, wall_grain_drift_m: Option<f64>, frame: &WallFrame) {
         let wall_drift = (frame.z_bottom_m - self.wall_ref_m[0])
             .abs()
             .max((frame.z_top_m - self.wall_ref_m[1]).abs())
             .max((frame.box_dz_m - self.wall_ref_m[2]).abs());
-        let d = grain_drift_m + wall_drift;
-        if self.neighbors.needs_rebuild(d * d) {
+        let skin = self.neighbors.skin_m();
+        let (pairs, walls) = match wall_grain_drift_m {
+            Some(w) => {
+                let pairs = self.neighbors.needs_rebuild(pair_drift_m * pair_drift_m);
+                let d = w + wall_drift;
+                (pairs, pairs || self.wall_near_stale || d > skin || d.is_nan())
+            }
+            None => {
+                let d = pair_drift_m + wall_drift;
+                let both = self.neighbors.needs_rebuild(d * d) || self.wall_near_stale;
+                (both, both)
+            }
+        };
+        if !pairs && !walls {
+            return;
+        }
+        let t0 = Instant::now();
+        if pairs {
             self.drift_bound_m = 0.0;
-            let t0 = Instant::now();
             self.neighbors.rebuild(&self.grains.pos, &self.grains.radius);
-            // A grain can only reach a wall before the next build if it is within one skin.
-            let skin = self.neighbors.skin_m();
+        }
+        if walls {
+            self.wall_drift_bound_m = 0.0;
+            // A grain can only reach a wall before the flags are next set if it is within
+            // one skin of it now.
             let (walls, g) = (&self.walls, &self.grains);
             self.wall_near.par_iter_mut().enumerate().with_min_len(1024).for_each(|(i, near)| {
                 let mut any = false;
@@ -523,41 +569,97 @@ impl SoftSphereEngine {
                 *near = any as u8;
             });
             self.wall_ref_m = [frame.z_bottom_m, frame.z_top_m, frame.box_dz_m];
-            self.counters.neighbor_s += t0.elapsed().as_secs_f64();
+            self.wall_near_stale = false;
         }
+        if walls {
+            self.near_list.clear();
+            let near = &self.wall_near;
+            self.near_list.extend((0..near.len()).filter(|&i| near[i] != 0).map(|i| i as u32));
+        }
+        self.acc_stale = true;
+        self.counters.neighbor_s += t0.elapsed().as_secs_f64();
     }
 
     /// Contact forces at the current positions with the current velocities, into acc/alpha.
+    ///
+    /// Each pair in contact is computed once, from the half list (j > i); grain j gets the
+    /// exact negation of the force on i and its own torque, which are the bits a j-side
+    /// computation gives (IEEE negation, commutative sums). Every grain then sums its loads
+    /// in the fixed order partner ascending, then walls, starting from zero: the same
+    /// arithmetic as summing over a full list, whatever the number of threads. Grains without
+    /// a load hold a = g, α = 0, rewritten only after a rebuild or when g changes.
     fn compute_forces(&mut self, frame: &WallFrame, g: Vector3<f64>) {
         let t0 = Instant::now();
         let min_len = self.chunk_len();
+        let n = self.grains.len();
         let grains = &self.grains;
         let nl = &self.neighbors;
         let table = &self.table;
         let walls = &self.walls;
-        let near = &self.wall_near;
-        let chunks = grains.len().div_ceil(min_len.max(1));
-        self.touching.resize_with(chunks, Vec::new);
-        (self.acc.par_chunks_mut(min_len), self.alpha.par_chunks_mut(min_len), self.touching.par_iter_mut())
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(c, (acc, alpha, touch))| {
-                touch.clear();
-                let base = c * min_len;
-                let end = base + acc.len();
-                let (inv_m, inv_i, near) =
-                    (&grains.inv_mass[base..end], &grains.inv_inertia[base..end], &near[base..end]);
-                for (k, (((a, al), (&im, &ii)), &nr)) in
-                    acc.iter_mut().zip(alpha.iter_mut()).zip(inv_m.iter().zip(inv_i)).zip(near).enumerate()
-                {
-                    let (f, m, touching) = grain_load(grains, nl, table, walls, frame, base + k, nr != 0);
-                    *a = f * im + g;
-                    *al = m * ii;
-                    if touching {
-                        touch.push((base + k) as u32);
-                    }
-                }
-            });
+        let near_list = &self.near_list;
+        let pairs = nl.pairs();
+        // Chunk c takes the c-th share of the pair list and of the near-wall grains.
+        let chunks = n.div_ceil(min_len.max(1));
+        let pair_len = pairs.len().div_ceil(chunks.max(1)).max(1);
+        let near_len = near_list.len().div_ceil(chunks.max(1)).max(1);
+        self.scratch.resize_with(chunks, ForceScratch::default);
+        self.scratch.par_iter_mut().enumerate().for_each(|(c, sc)| {
+            sc.clear();
+            let share = |len: usize, total: usize| (c * len).min(total)..((c + 1) * len).min(total);
+            pair_contacts(grains, table, &pairs[share(pair_len, pairs.len())], sc);
+            for &i in &near_list[share(near_len, near_list.len())] {
+                wall_contacts(grains, table, walls, frame, i as usize, sc);
+            }
+        });
+        // Every load, keyed so that each grain sums in the order of a full-list pass.
+        self.loads.clear();
+        for sc in &self.scratch {
+            for pc in &sc.pairs {
+                self.loads.push(Load {
+                    grain: pc.i,
+                    key: u64::from(pc.j),
+                    force: pc.force_i,
+                    torque: pc.torque_i,
+                });
+                self.loads.push(Load {
+                    grain: pc.j,
+                    key: u64::from(pc.i),
+                    force: -pc.force_i,
+                    torque: pc.torque_j,
+                });
+            }
+            self.loads.extend_from_slice(&sc.walls);
+        }
+        self.loads.sort_unstable_by_key(|l| (l.grain, l.key));
+        let (acc, alpha) = (&mut self.acc, &mut self.alpha);
+        if self.acc_stale || self.acc_g != g {
+            // 0 + g, as summing no load gives f/m + g with f = 0 (the same bits).
+            acc.par_iter_mut().with_min_len(min_len).for_each(|a| *a = Vector3::zeros() + g);
+            alpha.par_iter_mut().with_min_len(min_len).for_each(|a| *a = Vector3::zeros());
+        } else {
+            for &i in &self.loaded {
+                acc[i as usize] = Vector3::zeros() + g;
+                alpha[i as usize] = Vector3::zeros();
+            }
+        }
+        self.loaded.clear();
+        let g_ = &self.grains;
+        for group in self.loads.chunk_by(|a, b| a.grain == b.grain) {
+            let i = group[0].grain as usize;
+            let mut f = Vector3::zeros();
+            let mut m = Vector3::zeros();
+            for l in group {
+                f += l.force;
+                m += l.torque;
+            }
+            if let (Some(a), Some(al)) = (acc.get_mut(i), alpha.get_mut(i)) {
+                *a = f * g_.inv_mass[i] + g;
+                *al = m * g_.inv_inertia[i];
+            }
+            self.loaded.push(i as u32);
+        }
+        self.acc_stale = false;
+        self.acc_g = g;
         self.counters.forces_s += t0.elapsed().as_secs_f64();
     }
 
@@ -571,7 +673,7 @@ impl SoftSphereEngine {
             *f = Vector3::zeros();
         }
         let g = &self.grains;
-        for &i in self.touching.iter().flatten() {
+        for &i in self.scratch.iter().flat_map(|sc| &sc.touching) {
             let i = i as usize;
             let (r, v, w, rad) = (g.pos[i], g.vel[i], g.omega[i], g.radius[i]);
             let p = self.table.wall(g.species[i]);
@@ -668,13 +770,14 @@ impl SoftSphereEngine {
     /// Velocity Verlet, dashpot and friction at the half-step velocity (PHYSICS.md §1.6 (b)).
     /// Leaves the velocities at the half step; the second half kick is fused into the next
     /// step's first pass or applied by [`Self::finish_pending_kick`].
+    #[allow(clippy::needless_range_loop)] // index loops over several flat arrays vectorise best
     fn step_verlet(&mut self) -> Result<(), EngineError> {
         let dt = self.dt_s;
         let h = 0.5 * dt;
         if !self.forces_valid {
             let t = self.time_s();
             let frame = self.walls.frame(t, t);
-            self.maybe_rebuild(f64::INFINITY, &frame);
+            self.maybe_rebuild(f64::INFINITY, Some(f64::INFINITY), &frame);
             let gvec = self.gravity_at(t);
             self.compute_forces(&frame, gvec);
             self.forces_valid = true;
@@ -705,49 +808,51 @@ impl SoftSphereEngine {
             .map(|(c, (r, v, w, q, rot, a, al, rad))| {
                 let base = c * min_len;
                 let mut chk = Check::OK;
-                // Component-wise passes over the chunk's flat f64 arrays (vectorised): the same
-                // arithmetic per element as the per-grain form, so results are bit-identical
-                // whatever the chunking.
-                {
-                    let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
-                    let af: &[f64] = bytemuck::cast_slice(a);
-                    let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
-                    let alf: &[f64] = bytemuck::cast_slice(al);
+                // One component-wise pass over the chunk's flat f64 arrays (vectorised): the
+                // same arithmetic per element as the per-grain form, so results are
+                // bit-identical whatever the chunking.
+                let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
+                let af: &[f64] = bytemuck::cast_slice(a);
+                let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
+                let alf: &[f64] = bytemuck::cast_slice(al);
+                let rf: &mut [f64] = bytemuck::cast_slice_mut(r);
+                let rotf: &mut [f64] = bytemuck::cast_slice_mut(rot);
+                let n3 = vf.len();
+                let (af, wf, alf, rf, rotf) =
+                    (&af[..n3], &mut wf[..n3], &alf[..n3], &mut rf[..n3], &mut rotf[..n3]);
+                if pending && !check_now {
+                    // Second half kick of the previous step, first half kick, drift.
+                    for k in 0..n3 {
+                        let vk = (vf[k] + af[k] * h) + af[k] * h;
+                        vf[k] = vk;
+                        rf[k] += vk * dt;
+                        let wk = (wf[k] + alf[k] * h) + alf[k] * h;
+                        wf[k] = wk;
+                        rotf[k] += wk * dt;
+                    }
+                } else {
                     if pending {
-                        for (x, y) in vf.iter_mut().zip(af) {
-                            *x += y * h;
-                        }
-                        for (x, y) in wf.iter_mut().zip(alf) {
-                            *x += y * h;
+                        for k in 0..n3 {
+                            vf[k] += af[k] * h;
+                            wf[k] += alf[k] * h;
                         }
                     }
-                }
-                if check_now {
-                    for k in 0..r.len() {
-                        chk = Check::merge(
-                            chk,
-                            check_grain(base + k, &r[k], &v[k], &w[k], rad[k], &frame_now, walls),
-                        );
+                    if check_now {
+                        let (v, w): (&[Vector3<f64>], &[Vector3<f64>]) =
+                            (bytemuck::cast_slice(vf), bytemuck::cast_slice(wf));
+                        for k in 0..r.len() {
+                            chk = Check::merge(
+                                chk,
+                                check_grain(base + k, &r[k], &v[k], &w[k], rad[k], &frame_now, walls),
+                            );
+                        }
                     }
-                }
-                {
-                    let vf: &mut [f64] = bytemuck::cast_slice_mut(v);
-                    let af: &[f64] = bytemuck::cast_slice(a);
-                    let wf: &mut [f64] = bytemuck::cast_slice_mut(w);
-                    let alf: &[f64] = bytemuck::cast_slice(al);
                     let rf: &mut [f64] = bytemuck::cast_slice_mut(r);
-                    let rotf: &mut [f64] = bytemuck::cast_slice_mut(rot);
-                    for (x, y) in vf.iter_mut().zip(af) {
-                        *x += y * h;
-                    }
-                    for (x, y) in wf.iter_mut().zip(alf) {
-                        *x += y * h;
-                    }
-                    for (x, y) in rf.iter_mut().zip(vf.iter()) {
-                        *x += y * dt;
-                    }
-                    for (x, y) in rotf.iter_mut().zip(wf.iter()) {
-                        *x += y * dt;
+                    for k in 0..n3 {
+                        vf[k] += af[k] * h;
+                        wf[k] += alf[k] * h;
+                        rf[k] += vf[k] * dt;
+                        rotf[k] += wf[k] * dt;
                     }
                 }
                 if rotate_now {
@@ -756,18 +861,27 @@ impl SoftSphereEngine {
                         *rk = Vector3::zeros();
                     }
                 }
-                let max_v2 = v.iter().map(|x| x.x * x.x + x.y * x.y + x.z * x.z).fold(0.0, f64::max);
+                // max as a compare-and-select (NaN ignored, like f64::max), which vectorises.
+                let max_v2 = v.iter().map(|x| x.x * x.x + x.y * x.y + x.z * x.z).fold(0.0, |m, v2| {
+                    if v2 > m {
+                        v2
+                    } else {
+                        m
+                    }
+                });
                 (max_v2, chk)
             })
             .reduce(|| (0.0, Check::OK), |a, b| (a.0.max(b.0), Check::merge(a.1, b.1)));
         // Displacement bound since the last neighbour build: Σ max|v_half| dt.
-        self.drift_bound_m += max_v2.sqrt() * dt;
+        let drift = max_v2.sqrt() * dt;
+        self.drift_bound_m += drift;
+        self.wall_drift_bound_m += drift;
         self.half_kick_pending = false;
         self.counters.integrate_s += t0.elapsed().as_secs_f64();
         self.check(worst, t_now)?;
         let t_new = (self.step + 1) as f64 * dt;
         let frame = self.walls.frame(t_new, t_new - h);
-        self.maybe_rebuild(self.drift_bound_m, &frame);
+        self.maybe_rebuild(self.drift_bound_m, Some(self.wall_drift_bound_m), &frame);
         let gvec = self.gravity_at(t_new);
         self.compute_forces(&frame, gvec);
         self.collect_wall_data(&frame, t_new);
@@ -786,7 +900,7 @@ impl SoftSphereEngine {
             f64::INFINITY
         };
         let frame = self.walls.frame(t, t);
-        self.maybe_rebuild(drift, &frame);
+        self.maybe_rebuild(drift, None, &frame);
         let gvec = self.gravity_at(t);
         self.compute_forces(&frame, gvec);
         self.forces_valid = true;
@@ -881,62 +995,109 @@ fn finish_pass_check_only(g: &Grains, frame: &WallFrame, walls: &Walls, min_len:
         .reduce(|| Check::OK, Check::merge)
 }
 
-/// Sum of contact forces and torques on grain `i` and whether it touches a wall.
-#[inline(always)]
-fn grain_load(
-    g: &Grains,
-    nl: &NeighborList,
-    table: &ContactTable,
-    walls: &Walls,
-    frame: &WallFrame,
-    i: usize,
-    near_wall: bool,
-) -> (Vector3<f64>, Vector3<f64>, bool) {
-    let mut f = Vector3::zeros();
-    let mut m = Vector3::zeros();
-    let neighbours = nl.neighbors(i);
-    if neighbours.is_empty() && !near_wall {
-        return (f, m, false);
+/// A grain–grain contact (i < j) found by the force pass.
+#[derive(Clone, Copy, Debug)]
+struct PairContact {
+    i: u32,
+    j: u32,
+    /// Force on i (the force on j is its negation).
+    force_i: Vector3<f64>,
+    torque_i: Vector3<f64>,
+    torque_j: Vector3<f64>,
+}
+
+/// One term of a grain's load, summed in ascending `key` order: the partner's index for a
+/// grain, 2³² + the wall's rank in [`for_each_wall_contact`] for a wall (walls last).
+#[derive(Clone, Copy, Debug)]
+struct Load {
+    grain: u32,
+    key: u64,
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+}
+
+/// Contacts found by one parallel chunk of the force pass.
+#[derive(Clone, Debug, Default)]
+struct ForceScratch {
+    pairs: Vec<PairContact>,
+    walls: Vec<Load>,
+    /// Grains touching a wall, ascending.
+    touching: Vec<u32>,
+}
+
+impl ForceScratch {
+    fn clear(&mut self) {
+        self.pairs.clear();
+        self.walls.clear();
+        self.touching.clear();
     }
-    let ri = g.pos[i];
-    let vi = g.vel[i];
-    let wi = g.omega[i];
-    let rad_i = g.radius[i];
-    let si = g.species[i];
-    for &j in neighbours {
-        let j = j as usize;
-        let d = ri - g.pos[j];
-        let sum_r = rad_i + g.radius[j];
+
+    fn memory_bytes(&self) -> usize {
+        self.pairs.capacity() * std::mem::size_of::<PairContact>()
+            + self.walls.capacity() * std::mem::size_of::<Load>()
+            + self.touching.capacity() * 4
+    }
+}
+
+/// The contacts among the listed pairs (i < j), appended to `out` in list order.
+#[inline(always)]
+fn pair_contacts(g: &Grains, table: &ContactTable, pairs: &[[u32; 2]], out: &mut ForceScratch) {
+    for &[i, j] in pairs {
+        let (iu, ju) = (i as usize, j as usize);
+        let (Some(ri), Some(rj), Some(&rad_i), Some(&rad_j)) =
+            (g.pos.get(iu), g.pos.get(ju), g.radius.get(iu), g.radius.get(ju))
+        else {
+            continue;
+        };
+        let d = ri - rj;
+        let sum_r = rad_i + rad_j;
         let d2 = d.norm_squared();
         if d2 >= sum_r * sum_r {
             continue;
         }
         let dist = d2.sqrt();
-        let p = table.pair(si, g.species[j]);
-        let cf = contact_force(
-            d,
-            dist,
-            dist - sum_r,
-            rad_i,
-            vi - g.vel[j],
-            wi * rad_i + g.omega[j] * g.radius[j],
-            p,
-        );
-        f += cf.force_n;
-        m += cf.torque_nm;
+        let p = table.pair(g.species[iu], g.species[ju]);
+        let rw = g.omega[iu] * rad_i + g.omega[ju] * rad_j;
+        let cf = contact_force(d, dist, dist - sum_r, rad_i, g.vel[iu] - g.vel[ju], rw, p);
+        // What contact_force computes from j's side: n and F exactly negated.
+        let (n_j, f_j) = (-cf.normal, -cf.force_n);
+        out.pairs.push(PairContact {
+            i,
+            j,
+            force_i: cf.force_n,
+            torque_i: cf.torque_nm,
+            torque_j: (n_j * (-rad_j)).cross(&f_j),
+        });
     }
-    let mut touching = false;
-    if !near_wall {
-        return (f, m, touching);
-    }
-    let pw = table.wall(si);
+}
+
+/// The wall contacts of grain `i`, appended to `out` in wall order.
+#[inline(always)]
+fn wall_contacts(
+    g: &Grains,
+    table: &ContactTable,
+    walls: &Walls,
+    frame: &WallFrame,
+    i: usize,
+    out: &mut ForceScratch,
+) {
+    let (ri, vi, wi, rad_i) = (g.pos[i], g.vel[i], g.omega[i], g.radius[i]);
+    let pw = table.wall(g.species[i]);
+    let mut rank = 0u64;
+    let before = out.walls.len();
     for_each_wall_contact(walls, frame, &ri, rad_i, |t| {
         let cf = contact_force(t.d, t.dist_m, t.overlap_m, rad_i, vi - t.wall_velocity_mps, wi * rad_i, pw);
-        f += cf.force_n;
-        m += cf.torque_nm;
-        touching = true;
+        out.walls.push(Load {
+            grain: i as u32,
+            key: (1 << 32) + rank,
+            force: cf.force_n,
+            torque: cf.torque_nm,
+        });
+        rank += 1;
     });
-    (f, m, touching)
+    if out.walls.len() > before {
+        out.touching.push(i as u32);
+    }
 }
 
 /// Rotation quaternion by |ω| dt/2 about ω̂ (eqs 2.27–2.28: cos(|ω|dt/4), ω̂ sin(|ω|dt/4)).
@@ -995,5 +1156,105 @@ fn normalise(q: Quaternion<f64>) -> Quaternion<f64> {
         q / n
     } else {
         Quaternion::identity()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use rand::Rng;
+
+    use super::*;
+    use crate::engine::CellPreset;
+
+    fn bits(v: &Vector3<f64>) -> [u64; 3] {
+        [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]
+    }
+
+    /// A dense, heavily overlapping pack in the corner of the bottom piston and a side wall:
+    /// the half-list force pass (each pair once, loads sorted per grain) must give exactly
+    /// the bits of the brute-force full-list sum it replaced (every j ≠ i ascending, each
+    /// pair evaluated from both sides, then the walls in order), on the full-rewrite pass
+    /// (new lists, g ≠ 0) and on the next pass that only rewrites loaded grains.
+    #[test]
+    fn half_list_forces_match_a_brute_force_full_list_sum() {
+        let cfg = CellPreset::set_s(1).config();
+        let r = cfg.species[0].radius_m;
+        let walls = Walls::from_config(&cfg.cell);
+        let z0 = walls.frame(0.0, 0.0).z_bottom_m;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut v =
+            |s: f64| Vector3::new(rng.random_range(-s..s), rng.random_range(-s..s), rng.random_range(-s..s));
+        let init: Vec<GrainInit> = (0..400)
+            .map(|_| {
+                let p = v(1.0);
+                GrainInit {
+                    species: 0,
+                    pos: Vector3::new(
+                        walls.half_x_m - 3.0 * r * (1.0 + p.x),
+                        4.0 * r * p.y,
+                        z0 + 3.0 * r * (1.0 + p.z),
+                    ),
+                    vel: v(0.5),
+                    omega: v(300.0),
+                }
+            })
+            .collect();
+        let mut e = SoftSphereEngine::from_grains(cfg, &init).unwrap();
+        let frame = e.walls.frame(0.0, 0.0);
+        let gvec = Vector3::new(0.1, -0.2, -9.81);
+        e.maybe_rebuild(f64::INFINITY, Some(f64::INFINITY), &frame);
+        for pass in 0..2 {
+            e.compute_forces(&frame, gvec);
+            let g = &e.grains;
+            let mut contacts = 0;
+            for i in 0..g.len() {
+                let (mut f, mut m) = (Vector3::zeros(), Vector3::zeros());
+                for j in (0..g.len()).filter(|&j| j != i) {
+                    let d = g.pos[i] - g.pos[j];
+                    let sum_r = g.radius[i] + g.radius[j];
+                    let d2 = d.norm_squared();
+                    if d2 >= sum_r * sum_r {
+                        continue;
+                    }
+                    contacts += 1;
+                    let dist = d2.sqrt();
+                    let p = e.table.pair(g.species[i], g.species[j]);
+                    let rw = g.omega[i] * g.radius[i] + g.omega[j] * g.radius[j];
+                    let cf = contact_force(d, dist, dist - sum_r, g.radius[i], g.vel[i] - g.vel[j], rw, p);
+                    f += cf.force_n;
+                    m += cf.torque_nm;
+                }
+                let pw = e.table.wall(g.species[i]);
+                for_each_wall_contact(&e.walls, &frame, &g.pos[i], g.radius[i], |t| {
+                    let cf = contact_force(
+                        t.d,
+                        t.dist_m,
+                        t.overlap_m,
+                        g.radius[i],
+                        g.vel[i] - t.wall_velocity_mps,
+                        g.omega[i] * g.radius[i],
+                        pw,
+                    );
+                    f += cf.force_n;
+                    m += cf.torque_nm;
+                });
+                assert_eq!(
+                    bits(&e.acc[i]),
+                    bits(&(f * g.inv_mass[i] + gvec)),
+                    "acc of grain {i}, pass {pass}"
+                );
+                assert_eq!(
+                    bits(&e.alpha[i]),
+                    bits(&(m * g.inv_inertia[i])),
+                    "alpha of grain {i}, pass {pass}"
+                );
+            }
+            // The pack is dense: thousands of contacts, and grains on both walls.
+            assert!(contacts > 2000, "only {contacts} directed contacts");
+            let touching: usize = e.scratch.iter().map(|s| s.touching.len()).sum();
+            assert!(touching > 20, "only {touching} grains on a wall");
+        }
     }
 }

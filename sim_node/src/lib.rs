@@ -8,6 +8,7 @@
 
 pub mod diagnostics;
 pub mod engine;
+pub mod event;
 pub mod instrument;
 pub mod protocol;
 pub mod record;

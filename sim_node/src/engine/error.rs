@@ -80,4 +80,24 @@ pub enum EngineError {
         /// Where it was.
         position_m: [f64; 3],
     },
+    /// The event-driven engine met a cascade of collisions that stops time from advancing
+    /// (inelastic collapse beyond what the TC model absorbs).
+    #[error(
+        "inelastic collapse at t = {t_s:.9e} s: grain {grain} had {events} events within \
+         {window_s:e} s of simulated time (limit {limit}); last partner: {partner}; the run is stopped"
+    )]
+    InelasticCollapse {
+        /// Simulated time.
+        t_s: f64,
+        /// The grain that hit the limit.
+        grain: usize,
+        /// Its last collision partner: `grain <j>` or a wall name.
+        partner: String,
+        /// Events of that grain in the window.
+        events: u64,
+        /// Length of the counting window (s).
+        window_s: f64,
+        /// The limit.
+        limit: u64,
+    },
 }

@@ -9,7 +9,9 @@
 //! | [`neighbors`] | linked cells + Verlet lists |
 //! | [`pipeline`] | the step: forces, integration, per-step wall data for sensors |
 //! | [`presets`] | the thesis's cells |
+//! | [`api`] | the [`Engine`] interface shared with the event-driven engine |
 
+pub mod api;
 pub mod config;
 pub mod contact;
 pub mod error;
@@ -19,6 +21,7 @@ pub mod pipeline;
 pub mod presets;
 pub mod walls;
 
+pub use api::{build_engine, Engine, EngineKind};
 pub use config::{
     CellConfig, CellMotion, Fidelity, GrainSpecies, IntegrationConfig, Integrator, Material, PartitionAxis,
     PartitionConfig, PistonConfig, SimConfig, Stiffness,

@@ -262,6 +262,35 @@ impl PistonDrive {
         start
     }
 
+    /// An upper bound of |z''(t)| (m/s²) over all time, ramps included: with
+    /// z = A(t) sin Θ(t), |z''| ≤ |A''| + 2|A'||Θ'| + A(|Θ''| + Θ'²), and over a ramp of length
+    /// T the smootherstep gives |s'| ≤ 15/8, |s''| ≤ 10/√3 (≈ 5.774), so |A'| ≤ 15ΔA/(8T),
+    /// |A''| ≤ 5.774ΔA/T², Θ' ≤ 2π f_max + 15|Δφ|/(8T), |Θ''| ≤ 2π·15|Δf|/(8T) + 5.774|Δφ|/T².
+    /// The event-driven engine uses it to step collision predictions safely.
+    pub fn acceleration_bound_mps2(&self) -> f64 {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
+        self.segments
+            .iter()
+            .map(|s| {
+                let a_max = s.from.amplitude_m.abs().max(s.to.amplitude_m.abs());
+                let f_max = s.from.frequency_hz.abs().max(s.to.frequency_hz.abs());
+                let (mut a1, mut a2, mut th1, mut th2) = (0.0, 0.0, two_pi * f_max, 0.0);
+                if s.ramp_s > 0.0 {
+                    let t = s.ramp_s;
+                    let da = (s.to.amplitude_m - s.from.amplitude_m).abs();
+                    let df = (s.to.frequency_hz - s.from.frequency_hz).abs();
+                    let dp = (s.to.phase_rad - s.from.phase_rad).abs();
+                    a1 = s1 * da / t;
+                    a2 = s2 * da / (t * t);
+                    th1 += s1 * dp / t;
+                    th2 = two_pi * s1 * df / t + s2 * dp / (t * t);
+                }
+                a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1)
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Largest |z − z_rest| the drive reaches, now or after its queued ramps.
     pub fn max_excursion_m(&self) -> f64 {
         self.segments.iter().map(|s| s.from.amplitude_m.max(s.to.amplitude_m)).fold(0.0, f64::max)

@@ -1,0 +1,824 @@
+//! The event-driven engine: inelastic rough hard spheres (thesis Ch.2 §2.6.1; DynamO is the
+//! reference code), behind the same [`Engine`] interface as the soft-sphere engine.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`calendar`] | binary-heap event calendar, lazy invalidation by per-grain counters |
+//! | [`cells`] | linked cells: neighbour candidates and cell-crossing events |
+//! | [`predict`] | exact pair times, the safe wall root finder, the free-fall frame |
+//! | [`collide`] | Walton's rough-sphere rule (ε, μ, β₀ = 0) |
+//!
+//! Grains fly freely between collisions (parabolas under g(t)); each grain's state is kept
+//! at the time of its own last event and brought forward only when needed. Collisions with
+//! the moving pistons, the fixed walls, the Maxwell partitions (faces and edges) and the
+//! moving Falcon box are predicted with a root finder that cannot step over a contact, and
+//! the drive's smootherstep ramps are covered by a bound on the piston acceleration. The TC
+//! model (Luding & McNamara) takes ε → 1 for a grain that collided within the soft-sphere
+//! contact duration t_c, which stops inelastic collapse; a grain whose event rate still
+//! explodes stops the run with [`EngineError::InelasticCollapse`]. Wall impacts are reported
+//! like the soft-sphere engine's: an [`ImpactEvent`] each, and an impulse spread over a
+//! half-sine pulse of the soft-sphere grain–wall contact duration for the force sensors and
+//! accelerometers. See docs/decisions/0005-event-driven-engine.md.
+
+pub mod calendar;
+pub mod cells;
+pub mod collide;
+pub mod predict;
+
+use std::cell::OnceCell;
+
+use nalgebra::{Quaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::engine::contact::ContactTable;
+use crate::engine::particles::random_placement;
+use crate::engine::{
+    AccelerationField, CellMotion, Engine, EngineError, EngineKind, GrainInit, Grains, ImpactEvent,
+    PartitionAxis, SimConfig, WallContact, WallFrame, WallId, Walls,
+};
+
+use calendar::{Calendar, Event, EventKind};
+use cells::Grid;
+use predict::{first_contact, pair_time, GravityTrack, Hit};
+
+/// Longest look-ahead of a wall prediction (s): a grain with nothing else scheduled is
+/// predicted again after this long (a `Recheck` event).
+pub const RECHECK_S: f64 = 0.01;
+
+/// A wall contact is detected when the gap falls below this fraction of the radius.
+pub const CONTACT_TOLERANCE: f64 = 1e-10;
+
+/// Window (s of simulated time) over which the collapse guard counts each grain's events.
+pub const COLLAPSE_WINDOW_S: f64 = 1e-3;
+
+/// Events one grain may have within [`COLLAPSE_WINDOW_S`] (2·10⁶ per second: 50 per
+/// soft-sphere contact time at set S) before the run is stopped as collapsed.
+pub const COLLAPSE_EVENTS: u64 = 2000;
+
+/// Counts of processed events.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EventStats {
+    /// Grain–grain collisions.
+    pub pair: u64,
+    /// Grain–wall collisions.
+    pub wall: u64,
+    /// Cell crossings.
+    pub cell: u64,
+    /// Re-predictions at the look-ahead limit.
+    pub recheck: u64,
+    /// Stale events popped and dropped.
+    pub stale: u64,
+    /// Grain–grain collisions where the TC model set ε = 1.
+    pub tc_elastic: u64,
+    /// Largest (previous event time − popped event time) seen, s: > 0 would be an event in
+    /// the past.
+    pub max_lateness_s: f64,
+}
+
+impl EventStats {
+    /// Collisions and crossings (every valid event).
+    pub fn events(&self) -> u64 {
+        self.pair + self.wall + self.cell + self.recheck
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Pulse {
+    wall: usize,
+    t0_s: f64,
+    duration_s: f64,
+    impulse_ns: Vector3<f64>,
+    done: f64,
+}
+
+/// The worst invariant violations at one instant (see [`EventEngine::invariants`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Invariants {
+    /// Largest grain–grain overlap divided by the smaller radius (0 if none).
+    pub pair_overlap_rel: f64,
+    /// Largest grain–wall overlap divided by the radius (0 if none).
+    pub wall_overlap_rel: f64,
+    /// A grain outside the cell, if any.
+    pub escaped: Option<usize>,
+}
+
+/// The event-driven hard-sphere engine of one cell.
+pub struct EventEngine {
+    config: SimConfig,
+    walls: Walls,
+    table: ContactTable,
+    /// Static grain data, and the free-fall-frame state X, V, ω, orientation at `t_loc`.
+    g: Grains,
+    t_loc: Vec<f64>,
+    last_coll_s: Vec<f64>,
+    last_partner: Vec<u32>,
+    counter: Vec<u32>,
+    grid: Grid,
+    cal: Calendar,
+    gravity: GravityTrack,
+    dt_s: f64,
+    step: u64,
+    t_now: f64,
+    dirty: bool,
+    a_bound: [f64; 2],
+    pulses: Vec<Pulse>,
+    wall_impulse_ns: Vec<Vector3<f64>>,
+    impacts: Vec<ImpactEvent>,
+    impacts_dropped: u64,
+    view: OnceCell<Grains>,
+    stats: EventStats,
+    window_start_s: f64,
+    window_count: Vec<u32>,
+    collapse_limit: u64,
+}
+
+impl std::fmt::Debug for EventEngine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EventEngine")
+            .field("grains", &self.g.len())
+            .field("t_s", &self.t_now)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Impacts kept between two drains (as the soft-sphere engine).
+const MAX_PENDING_IMPACTS: usize = crate::engine::pipeline::MAX_PENDING_IMPACTS;
+
+impl EventEngine {
+    /// Validates the configuration (the soft-sphere engine's validation) and places the
+    /// grains at random with the same seeded placement as the soft-sphere engine.
+    pub fn new(config: SimConfig) -> Result<Self, EngineError> {
+        config.validate()?;
+        let walls = Walls::from_config(&config.cell);
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let init = random_placement(&config, &walls, &mut rng)?;
+        Self::build(config, walls, &init)
+    }
+
+    /// Validates the configuration and starts from the given grains.
+    pub fn from_grains(config: SimConfig, init: &[GrainInit]) -> Result<Self, EngineError> {
+        config.validate()?;
+        let walls = Walls::from_config(&config.cell);
+        Self::build(config, walls, init)
+    }
+
+    fn build(config: SimConfig, walls: Walls, init: &[GrainInit]) -> Result<Self, EngineError> {
+        let g = Grains::from_init(&config, init)?;
+        let table = ContactTable::from_config(&config);
+        let dt_s = table.min_contact_time_s() / config.integration.steps_per_contact;
+        let n = g.len();
+        let r_max = g.radius.iter().copied().fold(config.max_radius_m(), f64::max);
+        let (z_lo, z_hi) = config.cell.z_extent_m();
+        let lo = Vector3::new(-walls.half_x_m, -walls.half_y_m, z_lo);
+        let hi = Vector3::new(walls.half_x_m, walls.half_y_m, z_hi);
+        let mut grid = Grid::new(lo, hi, 2.0 * r_max * (1.0 + 1e-6), n);
+        for i in 0..n {
+            let c = grid.coords_of(&g.pos[i]);
+            grid.insert(i, c);
+        }
+        let nwalls = walls.count();
+        let mut e = EventEngine {
+            config,
+            walls,
+            table,
+            g,
+            t_loc: vec![0.0; n],
+            last_coll_s: vec![f64::NEG_INFINITY; n],
+            last_partner: vec![u32::MAX; n],
+            counter: vec![0; n],
+            grid,
+            cal: Calendar::default(),
+            gravity: GravityTrack::none(),
+            dt_s,
+            step: 0,
+            t_now: 0.0,
+            dirty: true,
+            a_bound: [0.0; 2],
+            pulses: Vec::new(),
+            wall_impulse_ns: vec![Vector3::zeros(); nwalls],
+            impacts: Vec::new(),
+            impacts_dropped: 0,
+            view: OnceCell::new(),
+            stats: EventStats::default(),
+            window_start_s: 0.0,
+            window_count: vec![0; n],
+            collapse_limit: COLLAPSE_EVENTS,
+        };
+        e.repredict_all();
+        Ok(e)
+    }
+
+    /// Sets the collapse guard's limit: events one grain may have within
+    /// [`COLLAPSE_WINDOW_S`] (default [`COLLAPSE_EVENTS`]; at least 1).
+    pub fn set_collapse_limit(&mut self, events: u64) {
+        self.collapse_limit = events.max(1);
+    }
+
+    /// Event counts so far.
+    pub fn stats(&self) -> EventStats {
+        self.stats
+    }
+
+    /// Time of the last processed event or step boundary (s).
+    pub fn event_time_s(&self) -> f64 {
+        self.t_now
+    }
+
+    /// Events held by the calendar (valid and stale).
+    pub fn calendar_len(&self) -> usize {
+        self.cal.len()
+    }
+
+    /// Bytes of engine state (grains, calendar, cells), approximately.
+    pub fn memory_bytes(&self) -> usize {
+        self.g.memory_bytes()
+            + self.cal.len() * std::mem::size_of::<Event>()
+            + self.grid.memory_bytes()
+            + self.g.len() * (8 + 8 + 4 + 4 + 4)
+    }
+
+    /// Linear momentum Σ m v in the lab frame now (kg·m/s).
+    pub fn momentum(&self) -> Vector3<f64> {
+        let g = self.grains();
+        (0..g.len()).fold(Vector3::zeros(), |acc, i| acc + g.vel[i] * g.mass[i])
+    }
+
+    fn refresh_bounds(&mut self) {
+        self.a_bound =
+            [self.walls.bottom.acceleration_bound_mps2(), self.walls.top.acceleration_bound_mps2()];
+        if self.walls.motion == CellMotion::WholeBox {
+            self.a_bound[1] = self.a_bound[0];
+        }
+    }
+
+    /// Brings every grain to `t_now` and predicts every event again.
+    fn repredict_all(&mut self) {
+        self.refresh_bounds();
+        self.cal.clear();
+        let t = self.t_now;
+        self.gravity.extend_to(t + RECHECK_S);
+        for i in 0..self.g.len() {
+            self.advance(i, t);
+            self.counter[i] = self.counter[i].wrapping_add(1);
+        }
+        for i in 0..self.g.len() {
+            self.predict(i);
+        }
+        self.dirty = false;
+    }
+
+    /// Moves grain `i`'s stored state forward to `t` (free flight).
+    #[inline]
+    fn advance(&mut self, i: usize, t: f64) {
+        let dt = t - self.t_loc[i];
+        if dt != 0.0 {
+            self.g.pos[i] += self.g.vel[i] * dt;
+            let w = self.g.omega[i];
+            if w != Vector3::zeros() {
+                self.g.orientation[i] = rotate(self.g.orientation[i], w * dt);
+            }
+            self.t_loc[i] = t;
+        }
+    }
+
+    /// Lab position and velocity of grain `i` at `t` (knots must reach `t`).
+    #[inline]
+    fn lab(&self, i: usize, t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (d, u, _) = self.gravity.at(t);
+        (self.g.pos[i] + self.g.vel[i] * (t - self.t_loc[i]) + d, self.g.vel[i] + u)
+    }
+
+    /// Predicts grain `i`'s next events from `t_now` and schedules them.
+    fn predict(&mut self, i: usize) {
+        let t = self.t_now;
+        let ci = self.counter[i];
+        let (x, v, tl, r) = (self.g.pos[i], self.g.vel[i], self.t_loc[i], self.g.radius[i]);
+        let tol = CONTACT_TOLERANCE * r;
+        let gb = self.gravity.bound();
+        let grav = &self.gravity;
+        let path = |tt: f64| {
+            let (d, u, _) = grav.at(tt);
+            (x + v * (tt - tl) + d, v + u)
+        };
+        let mut own_t = t + RECHECK_S;
+        let mut own = EventKind::Recheck;
+        // Cell crossing.
+        let c = self.grid.cell_of(i);
+        for axis in 0..3 {
+            let (lo, hi, outer_lo, outer_hi) = self.grid.bounds(axis, c[axis]);
+            let m = gb[axis];
+            if !outer_hi {
+                match first_contact(t, own_t, m, 0.0, |tt| {
+                    let (p, w) = path(tt);
+                    (hi - p[axis], -w[axis])
+                }) {
+                    Hit::At(tc) => (own_t, own) = (tc, EventKind::Cell { axis: axis as u8, dir: 1 }),
+                    Hit::Stalled(ts) => (own_t, own) = (ts, EventKind::Recheck),
+                    Hit::None => {}
+                }
+            }
+            if !outer_lo {
+                match first_contact(t, own_t, m, 0.0, |tt| {
+                    let (p, w) = path(tt);
+                    (p[axis] - lo, w[axis])
+                }) {
+                    Hit::At(tc) => (own_t, own) = (tc, EventKind::Cell { axis: axis as u8, dir: -1 }),
+                    Hit::Stalled(ts) => (own_t, own) = (ts, EventKind::Recheck),
+                    Hit::None => {}
+                }
+            }
+        }
+        // Walls.
+        let walls = &self.walls;
+        let a_box = if walls.motion == CellMotion::WholeBox { self.a_bound[0] } else { 0.0 };
+        for w in 0..walls.count() {
+            let m = match w {
+                0 => gb.z + self.a_bound[0],
+                1 => gb.z + self.a_bound[1],
+                2 | 3 => gb.x,
+                4 | 5 => gb.y,
+                _ => gb.norm() + a_box,
+            };
+            match first_contact(t, own_t, m, tol, |tt| {
+                let (p, vel) = path(tt);
+                let gap = wall_gap(walls, w, &p, &vel, r, tt);
+                (gap.f, gap.fp)
+            }) {
+                Hit::At(tw) => (own_t, own) = (tw, EventKind::Wall(WallId(w as u8))),
+                Hit::Stalled(ts) => (own_t, own) = (ts, EventKind::Recheck),
+                Hit::None => {}
+            }
+        }
+        self.cal.push(own_t, i as u32, ci, own);
+        // Pairs that collide before i's own next event.
+        let xi = x + v * (t - tl);
+        let (g, t_loc, counter, cal) = (&self.g, &self.t_loc, &self.counter, &mut self.cal);
+        self.grid.for_each_near(c, |j| {
+            let ju = j as usize;
+            if ju == i {
+                return;
+            }
+            let xj = g.pos[ju] + g.vel[ju] * (t - t_loc[ju]);
+            if let Some(d) = pair_time(xi - xj, v - g.vel[ju], r + g.radius[ju]) {
+                let tp = t + d;
+                if tp <= own_t {
+                    cal.push(tp, i as u32, ci, EventKind::Pair { j, count_j: counter[ju] });
+                }
+            }
+        });
+    }
+
+    fn valid(&self, ev: &Event) -> bool {
+        let i = ev.i as usize;
+        if self.counter[i] != ev.count_i {
+            return false;
+        }
+        match ev.kind {
+            EventKind::Pair { j, count_j } => self.counter[j as usize] == count_j,
+            _ => true,
+        }
+    }
+
+    fn bump(&mut self, i: usize) -> Result<(), EngineError> {
+        self.counter[i] = self.counter[i].wrapping_add(1);
+        let c = &mut self.window_count[i];
+        *c += 1;
+        if u64::from(*c) > self.collapse_limit {
+            let p = self.last_partner[i];
+            let partner = if p == u32::MAX {
+                "none".to_string()
+            } else if p >= 1 << 24 {
+                format!("wall {}", WallId((p - (1 << 24)) as u8).name())
+            } else {
+                format!("grain {p}")
+            };
+            return Err(EngineError::InelasticCollapse {
+                t_s: self.t_now,
+                grain: i,
+                partner,
+                events: u64::from(*c),
+                window_s: COLLAPSE_WINDOW_S,
+                limit: self.collapse_limit,
+            });
+        }
+        Ok(())
+    }
+
+    /// Processes the next valid event if it is due at or before `t_limit`; returns its kind.
+    fn process_next(&mut self, t_limit: f64) -> Result<Option<EventKind>, EngineError> {
+        loop {
+            let Some(ev) = self.cal.peek().copied() else { return Ok(None) };
+            if ev.t_s > t_limit {
+                return Ok(None);
+            }
+            self.cal.pop();
+            if !self.valid(&ev) {
+                self.stats.stale += 1;
+                continue;
+            }
+            self.stats.max_lateness_s = self.stats.max_lateness_s.max(self.t_now - ev.t_s);
+            let t = ev.t_s.max(self.t_now);
+            self.t_now = t;
+            if t - self.window_start_s >= COLLAPSE_WINDOW_S {
+                self.window_count.fill(0);
+                self.window_start_s = t;
+            }
+            self.gravity.extend_to(t + RECHECK_S);
+            let i = ev.i as usize;
+            match ev.kind {
+                EventKind::Pair { j, .. } => {
+                    let j = j as usize;
+                    self.advance(i, t);
+                    self.advance(j, t);
+                    self.collide_pair(i, j, t)?;
+                    self.bump(i)?;
+                    self.bump(j)?;
+                    self.predict(i);
+                    self.predict(j);
+                    self.stats.pair += 1;
+                }
+                EventKind::Wall(w) => {
+                    self.advance(i, t);
+                    self.collide_wall(i, w, t)?;
+                    self.bump(i)?;
+                    self.predict(i);
+                    self.stats.wall += 1;
+                }
+                EventKind::Cell { axis, dir } => {
+                    self.advance(i, t);
+                    self.grid.shift(i, axis as usize, dir);
+                    self.bump(i)?;
+                    self.predict(i);
+                    self.stats.cell += 1;
+                }
+                EventKind::Recheck => {
+                    self.advance(i, t);
+                    self.bump(i)?;
+                    self.predict(i);
+                    self.stats.recheck += 1;
+                }
+            }
+            if self.cal.len() > 16 * self.g.len() + 4096 {
+                let counter = &self.counter;
+                self.cal.retain(|e| {
+                    counter[e.i as usize] == e.count_i
+                        && match e.kind {
+                            EventKind::Pair { j, count_j } => counter[j as usize] == count_j,
+                            _ => true,
+                        }
+                });
+            }
+            self.view = OnceCell::new();
+            return Ok(Some(ev.kind));
+        }
+    }
+
+    /// Processes exactly one event (for tests and tools): returns its kind, or None if the
+    /// calendar is empty. The step counter does not move.
+    pub fn next_event(&mut self) -> Result<Option<EventKind>, EngineError> {
+        if self.dirty {
+            self.repredict_all();
+        }
+        self.process_next(f64::INFINITY)
+    }
+
+    fn collide_pair(&mut self, i: usize, j: usize, t: f64) -> Result<(), EngineError> {
+        let g = &mut self.g;
+        let d = g.pos[i] - g.pos[j];
+        let dist = d.norm();
+        if dist <= 0.0 {
+            return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: i });
+        }
+        let n = d / dist;
+        let (ri, rj) = (g.radius[i], g.radius[j]);
+        let gv = collide::contact_velocity(n, g.vel[i], g.omega[i], ri, g.vel[j], g.omega[j], rj);
+        let p = self.table.pair(g.species[i], g.species[j]);
+        let recent = t - self.last_coll_s[i] < p.contact_time_s || t - self.last_coll_s[j] < p.contact_time_s;
+        if recent {
+            self.stats.tc_elastic += 1;
+        }
+        let eps = if recent { 1.0 } else { self.config.material.restitution };
+        let m_eff = g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]);
+        let jv = collide::impulse(n, gv, m_eff, eps, p.mu);
+        g.vel[i] += jv * g.inv_mass[i];
+        g.vel[j] -= jv * g.inv_mass[j];
+        let tq = n.cross(&jv);
+        g.omega[i] -= tq * (ri * g.inv_inertia[i]);
+        g.omega[j] -= tq * (rj * g.inv_inertia[j]);
+        self.last_coll_s[i] = t;
+        self.last_coll_s[j] = t;
+        self.last_partner[i] = j as u32;
+        self.last_partner[j] = i as u32;
+        for k in [i, j] {
+            let ok = g.vel[k].iter().chain(g.omega[k].iter()).all(|x| x.is_finite());
+            if !ok {
+                return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: k });
+            }
+        }
+        Ok(())
+    }
+
+    fn collide_wall(&mut self, i: usize, w: WallId, t: f64) -> Result<(), EngineError> {
+        let (p, v) = self.lab(i, t);
+        let r = self.g.radius[i];
+        let gap = wall_gap(&self.walls, w.index(), &p, &v, r, t);
+        let wp = self.table.wall(self.g.species[i]);
+        let (tc, mu) = (wp.contact_time_s, wp.mu);
+        let gv = collide::contact_velocity(gap.n, v, self.g.omega[i], r, gap.wall_v, Vector3::zeros(), 0.0);
+        let recent = t - self.last_coll_s[i] < tc;
+        let eps = if recent { 1.0 } else { self.config.material.restitution };
+        let m = self.g.mass[i];
+        let jv = collide::impulse(gap.n, gv, m, eps, mu);
+        self.g.vel[i] += jv * self.g.inv_mass[i];
+        self.g.omega[i] -= gap.n.cross(&jv) * (r * self.g.inv_inertia[i]);
+        self.last_coll_s[i] = t;
+        self.last_partner[i] = (1 << 24) + w.0 as u32;
+        if !self.g.vel[i].iter().chain(self.g.omega[i].iter()).all(|x| x.is_finite()) {
+            return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: i });
+        }
+        let jn = jv.dot(&gap.n);
+        if jn > 0.0 {
+            self.pulses.push(Pulse { wall: w.index(), t0_s: t, duration_s: tc, impulse_ns: -jv, done: 0.0 });
+            let ev = ImpactEvent {
+                grain: i as u32,
+                wall: w,
+                t_start_s: t,
+                t_end_s: t + tc,
+                normal_speed_mps: -gv.dot(&gap.n),
+                impulse_normal_ns: jn,
+                impulse_ns: -jv,
+                peak_force_n: std::f64::consts::FRAC_PI_2 * jn / tc,
+                point_m: p - gap.n * r,
+            };
+            if self.impacts.len() < MAX_PENDING_IMPACTS {
+                self.impacts.push(ev);
+            } else {
+                self.impacts_dropped += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Processes every event up to simulated time `t_s` (without moving the step counter).
+    pub fn advance_to(&mut self, t_s: f64) -> Result<(), EngineError> {
+        if self.dirty {
+            self.repredict_all();
+        }
+        while self.process_next(t_s)?.is_some() {}
+        if t_s > self.t_now {
+            self.t_now = t_s;
+            self.gravity.extend_to(t_s + RECHECK_S);
+            self.gravity.prune_before(t_s);
+            self.view = OnceCell::new();
+        }
+        Ok(())
+    }
+
+    /// The grain state in the lab frame at `t_now`.
+    fn snapshot(&self) -> Grains {
+        let mut out = self.g.clone();
+        let t = self.t_now;
+        let (d, u, _) = self.gravity.at(t);
+        for i in 0..out.len() {
+            let dt = t - self.t_loc[i];
+            out.pos[i] = self.g.pos[i] + self.g.vel[i] * dt + d;
+            out.vel[i] = self.g.vel[i] + u;
+            if dt != 0.0 && self.g.omega[i] != Vector3::zeros() {
+                out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt);
+            }
+        }
+        out
+    }
+
+    /// Worst overlaps and any escaped grain at the current time (grid pairs, all walls).
+    pub fn invariants(&self) -> Invariants {
+        let g = self.grains();
+        let frame = self.wall_frame();
+        let mut out = Invariants { pair_overlap_rel: 0.0, wall_overlap_rel: 0.0, escaped: None };
+        for i in 0..g.len() {
+            let c = self.grid.cell_of(i);
+            self.grid.for_each_near(c, |j| {
+                let j = j as usize;
+                if j <= i {
+                    return;
+                }
+                let s = g.radius[i] + g.radius[j];
+                let d = (g.pos[i] - g.pos[j]).norm();
+                if d < s {
+                    out.pair_overlap_rel = out.pair_overlap_rel.max((s - d) / g.radius[i].min(g.radius[j]));
+                }
+            });
+            let r = g.radius[i];
+            crate::engine::walls::for_each_wall_contact(&self.walls, &frame, &g.pos[i], r, |tch| {
+                out.wall_overlap_rel = out.wall_overlap_rel.max(-tch.overlap_m / r);
+            });
+            let p = g.pos[i];
+            let escaped = p.x.abs() > self.walls.half_x_m
+                || p.y.abs() > self.walls.half_y_m
+                || p.z < frame.z_bottom_m
+                || p.z > frame.z_top_m
+                || !p.iter().all(|x| x.is_finite());
+            if escaped && out.escaped.is_none() {
+                out.escaped = Some(i);
+            }
+        }
+        out
+    }
+}
+
+impl Engine for EventEngine {
+    fn kind(&self) -> EngineKind {
+        EngineKind::Event
+    }
+    fn config(&self) -> &SimConfig {
+        &self.config
+    }
+    fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+    fn step_index(&self) -> u64 {
+        self.step
+    }
+    fn time_s(&self) -> f64 {
+        self.step as f64 * self.dt_s
+    }
+    fn run_steps(&mut self, n: u64) -> Result<(), EngineError> {
+        let target = (self.step + n) as f64 * self.dt_s;
+        self.advance_to(target)?;
+        self.step += n;
+        Ok(())
+    }
+    fn grains(&self) -> &Grains {
+        self.view.get_or_init(|| self.snapshot())
+    }
+    fn walls(&self) -> &Walls {
+        &self.walls
+    }
+    fn walls_mut(&mut self) -> &mut Walls {
+        // The drive changes from now on: every prediction is redone before the next event.
+        self.dirty = true;
+        &mut self.walls
+    }
+    fn wall_frame(&self) -> WallFrame {
+        self.walls.frame(self.t_now, self.t_now)
+    }
+    fn set_gravity(&mut self, field: Box<dyn AccelerationField>) {
+        let t = self.t_now;
+        let (d_old, u_old, _) = self.gravity.at(t);
+        let mut track = GravityTrack::new(field, t);
+        track.extend_to(t + RECHECK_S);
+        let (d_new, u_new, _) = track.at(t);
+        for i in 0..self.g.len() {
+            self.advance(i, t);
+            self.g.pos[i] += d_old - d_new;
+            self.g.vel[i] += u_old - u_new;
+        }
+        self.gravity = track;
+        self.dirty = true;
+        self.view = OnceCell::new();
+    }
+    fn take_wall_impulses_ns(&mut self, out: &mut Vec<Vector3<f64>>) {
+        let t = self.t_now;
+        for p in &mut self.pulses {
+            let u = ((t - p.t0_s) / p.duration_s).clamp(0.0, 1.0);
+            let frac = 0.5 * (1.0 - (std::f64::consts::PI * u).cos());
+            let frac = if u >= 1.0 { 1.0 } else { frac };
+            if let Some(acc) = self.wall_impulse_ns.get_mut(p.wall) {
+                *acc += p.impulse_ns * (frac - p.done);
+            }
+            p.done = frac;
+        }
+        self.pulses.retain(|p| p.done < 1.0);
+        out.clear();
+        out.extend_from_slice(&self.wall_impulse_ns);
+        self.wall_impulse_ns.fill(Vector3::zeros());
+    }
+    fn drain_impacts(&mut self) -> Vec<ImpactEvent> {
+        std::mem::take(&mut self.impacts)
+    }
+    fn impacts_dropped(&self) -> u64 {
+        self.impacts_dropped
+    }
+    fn wall_contacts(&self) -> &[WallContact] {
+        &[]
+    }
+    fn kinetic_energy_j(&self) -> f64 {
+        let g = self.grains();
+        (0..g.len())
+            .map(|i| {
+                0.5 * g.mass[i] * g.vel[i].norm_squared() + 0.5 / g.inv_inertia[i] * g.omega[i].norm_squared()
+            })
+            .sum()
+    }
+}
+
+impl From<EventEngine> for Box<dyn Engine> {
+    fn from(e: EventEngine) -> Self {
+        Box::new(e)
+    }
+}
+
+/// A grain–wall gap and its rate, with the contact normal and the wall's surface velocity.
+#[derive(Clone, Copy, Debug)]
+struct Gap {
+    f: f64,
+    fp: f64,
+    n: Vector3<f64>,
+    wall_v: Vector3<f64>,
+}
+
+/// Position and velocity of the bottom (or top) piston, and the box's z offset and velocity.
+#[inline]
+fn piston(walls: &Walls, top: bool, t: f64) -> (f64, f64) {
+    match walls.motion {
+        CellMotion::OpposedPistons => {
+            let k = if top { walls.top.kinematics(t) } else { walls.bottom.kinematics(t) };
+            (k.z_m, k.v_mps)
+        }
+        CellMotion::WholeBox => {
+            let b = walls.bottom.kinematics(t);
+            if top {
+                (walls.top.rest_m() + b.z_m - walls.bottom.rest_m(), b.v_mps)
+            } else {
+                (b.z_m, b.v_mps)
+            }
+        }
+    }
+}
+
+#[inline]
+fn box_motion(walls: &Walls, t: f64) -> (f64, f64) {
+    match walls.motion {
+        CellMotion::OpposedPistons => (0.0, 0.0),
+        CellMotion::WholeBox => {
+            let b = walls.bottom.kinematics(t);
+            (b.z_m - walls.bottom.rest_m(), b.v_mps)
+        }
+    }
+}
+
+/// Gap between a grain (lab centre `p`, velocity `v`, radius `r`) and wall `w` at `t`.
+#[inline]
+fn wall_gap(walls: &Walls, w: usize, p: &Vector3<f64>, v: &Vector3<f64>, r: f64, t: f64) -> Gap {
+    let side = |n: Vector3<f64>, f: f64, fp: f64| {
+        let vz = if walls.motion == CellMotion::WholeBox { box_motion(walls, t).1 } else { 0.0 };
+        Gap { f, fp, n, wall_v: Vector3::new(0.0, 0.0, vz) }
+    };
+    match w {
+        0 => {
+            let (z, vz) = piston(walls, false, t);
+            Gap { f: p.z - z - r, fp: v.z - vz, n: Vector3::z(), wall_v: Vector3::new(0.0, 0.0, vz) }
+        }
+        1 => {
+            let (z, vz) = piston(walls, true, t);
+            Gap { f: z - p.z - r, fp: vz - v.z, n: -Vector3::z(), wall_v: Vector3::new(0.0, 0.0, vz) }
+        }
+        2 => side(Vector3::x(), p.x + walls.half_x_m - r, v.x),
+        3 => side(-Vector3::x(), walls.half_x_m - p.x - r, -v.x),
+        4 => side(Vector3::y(), p.y + walls.half_y_m - r, v.y),
+        5 => side(-Vector3::y(), walls.half_y_m - p.y - r, -v.y),
+        k => {
+            let Some(pg) = walls.partitions.get(k - WallId::FIXED_COUNT) else {
+                return Gap { f: f64::INFINITY, fp: 0.0, n: Vector3::z(), wall_v: Vector3::zeros() };
+            };
+            let (dz, vz) = box_motion(walls, t);
+            let (nc, sc) = match pg.axis {
+                PartitionAxis::X => (p.x, p.y),
+                PartitionAxis::Y => (p.y, p.x),
+            };
+            let cz = (p.z - dz).clamp(pg.z_lo_m, pg.z_hi_m) + dz;
+            let cs = sc.clamp(-pg.half_span_m, pg.half_span_m);
+            let d = match pg.axis {
+                PartitionAxis::X => Vector3::new(nc, sc - cs, p.z - cz),
+                PartitionAxis::Y => Vector3::new(sc - cs, nc, p.z - cz),
+            };
+            let dist = d.norm();
+            if dist <= 0.0 {
+                return Gap { f: -r, fp: -1.0, n: Vector3::x(), wall_v: Vector3::new(0.0, 0.0, vz) };
+            }
+            let n = d / dist;
+            let wall_v = Vector3::new(0.0, 0.0, vz);
+            Gap { f: dist - r, fp: n.dot(&(v - wall_v)), n, wall_v }
+        }
+    }
+}
+
+/// P ← q(θ) ∗ P for the rotation vector θ (axis θ̂, angle |θ|), normalised.
+#[inline]
+fn rotate(p: Quaternion<f64>, theta: Vector3<f64>) -> Quaternion<f64> {
+    let a = theta.norm();
+    if a == 0.0 {
+        return p;
+    }
+    let (s, c) = (0.5 * a).sin_cos();
+    let k = s / a;
+    let q = Quaternion::new(c, theta.x * k, theta.y * k, theta.z * k) * p;
+    let n = q.norm();
+    if n > 0.0 {
+        q / n
+    } else {
+        Quaternion::identity()
+    }
+}

@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
-use sim_node::engine::{Fidelity, SoftSphereEngine};
+use sim_node::engine::{build_engine, EngineKind, Fidelity};
 use sim_node::instrument::camera::CameraConfig;
 use sim_node::instrument::drive::{DriveCommand, PistonSel};
 use sim_node::instrument::gravity::GravityProfile;
@@ -48,6 +48,10 @@ enum Command {
         /// Worker threads (results are identical whatever the number).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Engine: dem (soft spheres) or event (event-driven hard spheres); overrides the
+        /// protocol's `[engine] kind`.
+        #[arg(long, value_parser = parse_engine)]
+        engine: Option<EngineKind>,
     },
     /// Parse and validate a protocol without running it.
     Check {
@@ -64,6 +68,10 @@ fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
     }
 }
 
+fn parse_engine(s: &str) -> Result<EngineKind, String> {
+    s.parse()
+}
+
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
@@ -77,8 +85,8 @@ fn main() {
                 2
             }
         },
-        Command::Run { protocol, out, seed, fidelity, threads } => {
-            match run(protocol, out, seed, fidelity, threads) {
+        Command::Run { protocol, out, seed, fidelity, threads, engine } => {
+            match run(protocol, out, seed, fidelity, threads, engine) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -96,8 +104,10 @@ fn run(
     seed: Option<u64>,
     fidelity: Option<Fidelity>,
     threads: usize,
+    engine_kind: Option<EngineKind>,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
+    let kind = engine_kind.unwrap_or(proto.engine().kind);
     let cfg = proto.sim_config(fidelity, seed)?;
     let seed = cfg.seed;
     let fid = if cfg.integration.steps_per_contact >= 100.0 { "paper" } else { "fast" };
@@ -127,7 +137,7 @@ fn run(
         .thread_name(|i| format!("engine-worker-{i}"))
         .build()?;
     // Build the engine (placement can still refuse) before anything is written.
-    let engine = pool.install(|| SoftSphereEngine::new(cfg.clone()))?;
+    let engine = pool.install(|| build_engine(kind, cfg.clone()))?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
     let mcap_path = out.join(format!("{stem}.mcap"));
@@ -155,7 +165,7 @@ fn run(
     meta.insert("protocol".into(), proto.name().to_string());
     meta.insert("protocol_file".into(), path.display().to_string());
     meta.insert("seed".into(), seed.to_string());
-    meta.insert("engine".into(), "dem".into());
+    meta.insert("engine".into(), kind.name().into());
     meta.insert("fidelity".into(), fid.into());
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
     sink.metadata("spacegrains", meta)?;
@@ -277,7 +287,7 @@ fn run(
         protocol: proto.name().to_string(),
         seed,
         fidelity: fid.into(),
-        engine: "dem".into(),
+        engine: kind.name().into(),
         simulated_s: simulated,
         wall_s,
         real_time_factor: simulated / wall_s.max(1e-9),
@@ -295,7 +305,10 @@ fn run(
         eprintln!("error: writing the report {}: {e}", report_path.display());
     }
     println!("protocol   {} ({})", proto.name(), path.display());
-    println!("simulated  {simulated:.3} s of {duration:.3} s, {steps} steps, {grains} grains, {fid} fidelity, seed {seed}");
+    println!(
+        "simulated  {simulated:.3} s of {duration:.3} s, {steps} steps, {grains} grains, {} engine, {fid} fidelity, seed {seed}",
+        kind.name()
+    );
     println!("wall time  {wall_s:.1} s (real-time factor {:.2e})", report.real_time_factor);
     println!("regime     {final_regime} at the end");
     for o in &outcomes {

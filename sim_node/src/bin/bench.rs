@@ -14,7 +14,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use sim_node::engine::{CellPreset, Fidelity, GrainInit, SimConfig, SoftSphereEngine};
+use sim_node::engine::{CellPreset, Engine, EngineKind, Fidelity, GrainInit, SimConfig, SoftSphereEngine};
+use sim_node::event::EventEngine;
 
 /// Time the soft-sphere engine on the main SpaceGrains cell.
 #[derive(Parser, Debug)]
@@ -46,6 +47,52 @@ struct Args {
     /// Cache folder for warmed states.
     #[arg(long, default_value = "target/bench-cache")]
     cache: PathBuf,
+    /// Engine: dem (the soft-sphere engine, timed over --steps) or event (the event-driven
+    /// engine, warmed up by itself for --warmup-s and timed over --sim-s simulated seconds;
+    /// prints events/s and the real-time factor).
+    #[arg(long, default_value = "dem", value_parser = parse_engine)]
+    engine: EngineKind,
+    /// Simulated seconds timed per case with --engine event.
+    #[arg(long, default_value_t = 2.0)]
+    sim_s: f64,
+}
+
+fn parse_engine(s: &str) -> Result<EngineKind, String> {
+    s.parse()
+}
+
+/// Times the event engine on one case: warm-up (not timed), then `sim_s` simulated seconds.
+fn bench_event(args: &Args, n: usize) -> Result<()> {
+    let cfg = case_config(n, args.seed);
+    let mut e = EventEngine::new(cfg)?;
+    let dt = e.dt_s();
+    let t0 = Instant::now();
+    e.run_steps((args.warmup_s / dt).round() as u64)?;
+    let warm_s = t0.elapsed().as_secs_f64();
+    let before = e.stats();
+    let t1 = Instant::now();
+    e.run_steps((args.sim_s / dt).round() as u64)?;
+    let wall_s = t1.elapsed().as_secs_f64();
+    let st = e.stats();
+    let events = st.events() - before.events();
+    let collisions = (st.pair + st.wall) - (before.pair + before.wall);
+    println!(
+        "engine=event case=main N={n} simulated_s={:.3} wall_s={wall_s:.3} real_time_factor={:.3} \
+         events={events} events_per_s={:.3e} collisions_per_s={:.3e} pair={} wall={} cell={} recheck={} \
+         stale={} tc_elastic={} warmup_wall_s={warm_s:.2} bytes_per_grain={}",
+        args.sim_s,
+        args.sim_s / wall_s,
+        events as f64 / wall_s,
+        collisions as f64 / wall_s,
+        st.pair - before.pair,
+        st.wall - before.wall,
+        st.cell - before.cell,
+        st.recheck - before.recheck,
+        st.stale - before.stale,
+        st.tc_elastic - before.tc_elastic,
+        e.memory_bytes() / n.max(1),
+    );
+    Ok(())
 }
 
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
@@ -209,6 +256,12 @@ fn main() -> Result<()> {
     let args = Args::parse();
     if args.n.is_empty() || args.threads.is_empty() || args.steps == 0 {
         bail!("--n, --threads and --steps must be non-empty and positive");
+    }
+    if args.engine == EngineKind::Event {
+        for &n in &args.n {
+            bench_event(&args, n)?;
+        }
+        return Ok(());
     }
     for &n in &args.n {
         let init = warmed_state(&args, n)?;

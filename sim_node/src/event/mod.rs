@@ -44,7 +44,7 @@ use predict::{first_contact, pair_time, GravityTrack, Hit};
 
 /// Longest look-ahead of a wall prediction (s): a grain with nothing else scheduled is
 /// predicted again after this long (a `Recheck` event).
-pub const RECHECK_S: f64 = 0.01;
+pub const RECHECK_S: f64 = 0.05;
 
 /// A wall contact is detected when the gap falls below this fraction of the radius.
 pub const CONTACT_TOLERANCE: f64 = 1e-10;
@@ -131,6 +131,8 @@ pub struct EventEngine {
     window_start_s: f64,
     window_count: Vec<u32>,
     collapse_limit: u64,
+    /// Calendar size at which stale events are swept out.
+    compact_at: usize,
 }
 
 impl std::fmt::Debug for EventEngine {
@@ -173,7 +175,10 @@ impl EventEngine {
         let (z_lo, z_hi) = config.cell.z_extent_m();
         let lo = Vector3::new(-walls.half_x_m, -walls.half_y_m, z_lo);
         let hi = Vector3::new(walls.half_x_m, walls.half_y_m, z_hi);
-        let mut grid = Grid::new(lo, hi, 2.0 * r_max * (1.0 + 1e-6), n);
+        // Cubes one largest contact distance wide: the fewest pair candidates. (Cells of
+        // (V/N)^⅓ cross less often in a dilute gas but cost 1.5× more CPU at N = 4000.)
+        let cell_m = 2.0 * r_max * (1.0 + 1e-6);
+        let mut grid = Grid::new(lo, hi, cell_m, n);
         for i in 0..n {
             let c = grid.coords_of(&g.pos[i]);
             grid.insert(i, c);
@@ -205,6 +210,7 @@ impl EventEngine {
             window_start_s: 0.0,
             window_count: vec![0; n],
             collapse_limit: COLLAPSE_EVENTS,
+            compact_at: 8 * n + 4096,
         };
         e.repredict_all();
         Ok(e)
@@ -460,7 +466,7 @@ impl EventEngine {
                     self.stats.recheck += 1;
                 }
             }
-            if self.cal.len() > 16 * self.g.len() + 4096 {
+            if self.cal.len() > self.compact_at {
                 let counter = &self.counter;
                 self.cal.retain(|e| {
                     counter[e.i as usize] == e.count_i
@@ -469,6 +475,7 @@ impl EventEngine {
                             _ => true,
                         }
                 });
+                self.compact_at = 2 * self.cal.len() + 8 * self.g.len() + 4096;
             }
             self.view = OnceCell::new();
             return Ok(Some(ev.kind));

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{CellMotion, DriveSetting, SoftSphereEngine};
+use crate::engine::{CellMotion, DriveSetting, Engine};
 
 /// Which piston(s) a command addresses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -104,7 +104,7 @@ fn check_finite(name: &str, v: f64) -> Result<(), String> {
 /// bottom and top target settings if it is acceptable, the reason otherwise.
 pub fn validate(
     cmd: &DriveCommand,
-    engine: &SoftSphereEngine,
+    engine: &dyn Engine,
     envelope: &MotorEnvelope,
 ) -> Result<(DriveSetting, DriveSetting), String> {
     check_finite("amplitude_m", cmd.amplitude_m)?;
@@ -206,7 +206,7 @@ pub fn validate(
 
 /// Validates and applies a command at the engine's current time (or, behind a running ramp,
 /// when that ramp ends: the ack's `effective_t_s`); always returns the ack.
-pub fn apply(cmd: &DriveCommand, engine: &mut SoftSphereEngine, envelope: &MotorEnvelope) -> CommandAck {
+pub fn apply(cmd: &DriveCommand, engine: &mut dyn Engine, envelope: &MotorEnvelope) -> CommandAck {
     let t = engine.time_s();
     match validate(cmd, engine, envelope) {
         Ok((tb, tt)) => {
@@ -236,7 +236,7 @@ pub fn apply_wire(
     frequency_hz: f64,
     phase_rad: f64,
     ramp_s: f64,
-    engine: &mut SoftSphereEngine,
+    engine: &mut dyn Engine,
     envelope: &MotorEnvelope,
 ) -> CommandAck {
     let Some(piston) = PistonSel::from_code(piston_code) else {
@@ -254,7 +254,7 @@ pub fn apply_wire(
 #[cfg(test)]
 mod wire_tests {
     use super::*;
-    use crate::engine::CellPreset;
+    use crate::engine::{CellPreset, SoftSphereEngine};
 
     #[test]
     fn unknown_piston_code_is_rejected_and_changes_nothing() {
@@ -279,7 +279,7 @@ mod tests {
     //! validated against the cell geometry and the motor envelope; a rejected command changes
     //! nothing and says why; frequency is common to both pistons).
     use super::*;
-    use crate::engine::{CellPreset, EngineError, Walls};
+    use crate::engine::{CellPreset, EngineError, SoftSphereEngine, Walls};
 
     type TestResult = Result<(), EngineError>;
 

@@ -7,7 +7,7 @@ use crate::diagnostics::{
     caging_summary, classify_regime, cluster_thickness_m, compartment_counts, local_packing_fractions,
     median_z_m, CellExtent, PerGrain, Regime, RegimeConfig, ZRange,
 };
-use crate::engine::{CellMotion, SoftSphereEngine};
+use crate::engine::{CellMotion, Engine};
 
 /// One science sample.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -38,7 +38,7 @@ pub struct ScienceSample {
 
 /// The z range the KS test analyses: the constraint-free zone |z| < (L − A_b − A_t)/2 for
 /// piston cells (A9), |z| ≤ L/2 in the rigid box's frame.
-pub fn analysed_range(engine: &SoftSphereEngine) -> (f64, f64) {
+pub fn analysed_range(engine: &dyn Engine) -> (f64, f64) {
     let c = &engine.config().cell;
     let t = engine.time_s();
     match c.motion {
@@ -56,7 +56,7 @@ pub fn analysed_range(engine: &SoftSphereEngine) -> (f64, f64) {
 }
 
 /// Computes a science sample from the engine's current state.
-pub fn sample(engine: &SoftSphereEngine) -> ScienceSample {
+pub fn sample(engine: &dyn Engine) -> ScienceSample {
     let g = engine.grains();
     let t_s = engine.time_s();
     let c = &engine.config().cell;

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 use super::camera::{self, CameraConfig, CameraIntrinsics, CameraView, Frame, Scene};
 use super::drive::{self, CommandAck, DriveCommand, MotorEnvelope};
 use super::science::{self, ScienceSample};
-use crate::engine::{EngineError, ImpactEvent, SoftSphereEngine, WallId};
+#[cfg(test)]
+use crate::engine::SoftSphereEngine;
+use crate::engine::{Engine, EngineError, ImpactEvent, WallId};
 
 /// Piston-shaft accelerometer model (PHYSICS.md §3, A25). The thesis gives no numbers: the
 /// sample rate is the twin's default (docs/ICD.md); the shaft/mount is modelled as a servo
@@ -386,7 +388,7 @@ struct ForceChannel {
 
 /// The simulated instrument: engine + drive + sensors + cameras + science.
 pub struct Instrument {
-    engine: SoftSphereEngine,
+    engine: Box<dyn Engine>,
     cfg: InstrumentConfig,
     rng: ChaCha8Rng,
     accel: Vec<AccelChannel>,
@@ -416,7 +418,7 @@ pub struct Instrument {
 
 impl std::fmt::Debug for Instrument {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Instrument").field("engine", &self.engine).finish_non_exhaustive()
+        f.debug_struct("Instrument").field("engine", &self.engine.kind()).finish_non_exhaustive()
     }
 }
 
@@ -435,10 +437,10 @@ pub enum InstrumentError {
 }
 
 impl Instrument {
-    /// Wraps an engine. `seed` seeds the sensor noise; `gravity` (also set on the engine) is
-    /// sampled for the gravity topic.
+    /// Wraps an engine (either kind, see [`Engine`]). `seed` seeds the sensor noise;
+    /// `gravity` (also set on the engine) is sampled for the gravity topic.
     pub fn new(
-        mut engine: SoftSphereEngine,
+        engine: impl Into<Box<dyn Engine>>,
         cfg: InstrumentConfig,
         gravity: Option<(
             Box<dyn crate::engine::AccelerationField>,
@@ -446,6 +448,7 @@ impl Instrument {
         )>,
         seed: u64,
     ) -> Result<Self, InstrumentError> {
+        let mut engine: Box<dyn Engine> = engine.into();
         let dt = engine.dt_s();
         let mut walls = Vec::new();
         for name in &cfg.force.walls {
@@ -530,8 +533,8 @@ impl Instrument {
     }
 
     /// The engine.
-    pub fn engine(&self) -> &SoftSphereEngine {
-        &self.engine
+    pub fn engine(&self) -> &dyn Engine {
+        &*self.engine
     }
 
     /// Simulated time (s).
@@ -545,7 +548,7 @@ impl Instrument {
         cmd: &DriveCommand,
         sink: &mut dyn OutputSink,
     ) -> Result<CommandAck, InstrumentError> {
-        let ack = drive::apply(cmd, &mut self.engine, &self.cfg.envelope);
+        let ack = drive::apply(cmd, &mut *self.engine, &self.cfg.envelope);
         if ack.accepted {
             self.last_command_id = ack.id;
         }
@@ -791,7 +794,7 @@ impl Instrument {
             )?;
         }
         if self.science.as_mut().is_some_and(|s| s.due(step)) {
-            Self::emit(sink, Output::Science(science::sample(&self.engine)))?;
+            Self::emit(sink, Output::Science(science::sample(&*self.engine)))?;
         }
         if self.camera.as_mut().is_some_and(|s| s.due(step)) {
             if let Some(cam) = &self.cfg.cameras {

@@ -5,8 +5,8 @@
 
 use super::error::{Location, ProtocolError};
 use super::raw::{
-    ActionName, CheckKindName, FidelityName, IntegratorName, PistonName, PresetName, RawCell, RawCheck,
-    RawProtocol, RawRecording, RawStep, SetupName,
+    ActionName, CheckKindName, EngineKindName, FidelityName, IntegratorName, PistonName, PresetName, RawCell,
+    RawCheck, RawProtocol, RawRecording, RawStep, SetupName,
 };
 use super::schedule::{self, Schedule};
 use super::spans::{parent_path, LineMap, SpanIndex};
@@ -16,7 +16,9 @@ use super::types::{
 };
 use super::Protocol;
 use crate::engine::contact::ContactTable;
-use crate::engine::{BidisperseSetup, CellPreset, ConfigError, Fidelity, Integrator, SimConfig, WallId};
+use crate::engine::{
+    BidisperseSetup, CellPreset, ConfigError, EngineKind, Fidelity, Integrator, SimConfig, WallId,
+};
 
 /// Gravity profile names accepted in `[gravity] profile` (the table itself is checked by
 /// the gravity module).
@@ -151,6 +153,10 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
     let engine = match &raw.engine {
         None => EngineSettings::default(),
         Some(e) => EngineSettings {
+            kind: match e.kind {
+                None | Some(EngineKindName::Dem) => EngineKind::Dem,
+                Some(EngineKindName::Event) => EngineKind::Event,
+            },
             fidelity: match e.fidelity {
                 None | Some(FidelityName::Paper) => Fidelity::Paper,
                 Some(FidelityName::Fast) => Fidelity::Fast,

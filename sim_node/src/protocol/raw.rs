@@ -90,10 +90,19 @@ pub(crate) enum IntegratorName {
     Thesis,
 }
 
+/// Engine kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum EngineKindName {
+    Dem,
+    Event,
+}
+
 /// `[engine]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "an [engine] table")]
 pub(crate) struct RawEngine {
+    pub kind: Option<EngineKindName>,
     pub fidelity: Option<FidelityName>,
     pub integrator: Option<IntegratorName>,
     pub calibrate_damping: Option<bool>,

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::diagnostics::regime::Regime;
-use crate::engine::{Fidelity, Integrator, WallId};
+use crate::engine::{EngineKind, Fidelity, Integrator, WallId};
 
 /// Which piston(s) a drive command addresses (ICD `DriveCommand.piston`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -62,6 +62,9 @@ pub struct MaterialOverrides {
 /// `[engine]`: time step and integrator settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EngineSettings {
+    /// Which engine runs the cell: soft-sphere DEM (`"dem"`, the default) or event-driven hard
+    /// spheres (`"event"`); the command line may override.
+    pub kind: EngineKind,
     /// dt = Δt_c/100 (paper, the default) or Δt_c/25 (fast); the command line may override.
     pub fidelity: Fidelity,
     /// Velocity Verlet (`"verlet"`, the default) or the thesis's literal scheme (`"thesis"`).
@@ -73,6 +76,7 @@ pub struct EngineSettings {
 impl Default for EngineSettings {
     fn default() -> Self {
         EngineSettings {
+            kind: EngineKind::Dem,
             fidelity: Fidelity::Paper,
             integrator: Integrator::VelocityVerlet,
             calibrate_damping: true,

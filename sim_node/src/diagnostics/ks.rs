@@ -338,6 +338,53 @@ pub fn ks_two_sample_xy(
     })
 }
 
+/// Result of [`ks_two_sample`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoSampleKs {
+    /// Largest distance D between the two empirical CDFs.
+    pub d: f64,
+    /// Critical D at the level: K_α √((n + m)/(n m)) (asymptotic).
+    pub critical_d: f64,
+    /// Whether the hypothesis "same distribution" is rejected at the level.
+    pub rejects: bool,
+    /// Asymptotic p-value Q_KS(D √(n m/(n + m))).
+    pub p_value: f64,
+    /// Sample sizes used (finite values only).
+    pub n: (usize, usize),
+}
+
+/// Classic two-sample Kolmogorov–Smirnov test of samples `a` and `b` at level `alpha`
+/// (exact D over the sorted samples, asymptotic Kolmogorov critical value). Non-finite
+/// values are left out. Used to compare the soft-sphere and event-driven engines'
+/// z-profiles and impact-speed distributions.
+pub fn ks_two_sample(a: &[f64], b: &[f64], alpha: f64) -> Result<TwoSampleKs, DiagnosticsError> {
+    let k_alpha = kolmogorov_quantile(alpha).ok_or(DiagnosticsError::InvalidParameter {
+        name: "alpha",
+        value: alpha,
+        reason: "must be in (0, 1)",
+    })?;
+    let clean = |x: &[f64]| {
+        let mut v: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let (a, b) = (clean(a), clean(b));
+    if a.is_empty() || b.is_empty() {
+        return Err(DiagnosticsError::Empty { what: "one of the two samples" });
+    }
+    let d = two_sample_d_sorted(&a, &b);
+    let (n, m) = (a.len() as f64, b.len() as f64);
+    let scale = (n * m / (n + m)).sqrt();
+    let critical_d = k_alpha / scale;
+    Ok(TwoSampleKs {
+        d,
+        critical_d,
+        rejects: d > critical_d,
+        p_value: kolmogorov_survival(d * scale),
+        n: (a.len(), b.len()),
+    })
+}
+
 /// sup |F_a − F_b| of two sorted, non-empty samples (ties handled).
 fn two_sample_d_sorted(a: &[f64], b: &[f64]) -> f64 {
     let (n, m) = (a.len(), b.len());

@@ -669,6 +669,35 @@ fn recording_is_byte_identical_across_thread_counts() {
 // ---------------------------------------------------------------------------------------------
 
 #[test]
+fn event_engine_records_every_stream_reproducibly() {
+    // `--engine event` runs the same protocol through the event-driven engine: the same
+    // streams (six walls' impacts, cameras, science), the engine named in the report, and the
+    // same recording byte for byte when run twice with one seed.
+    let protocol = test_protocol("e2e-all-streams.toml");
+    let (t1, t2) = (TempDir::new("event1"), TempDir::new("event2"));
+    for dir in [&t1, &t2] {
+        let (status, stdout, stderr) =
+            run_sim(&protocol, dir.path(), &["--engine", "event", "--seed", "5"], Duration::from_secs(300));
+        assert_eq!(status.code(), Some(0), "--engine event\n{}", describe(&status, &stdout, &stderr));
+    }
+    let report = read_report(&t1.path().join("e2e-all-streams.json"));
+    assert_eq!(report["engine"], serde_json::Value::String("event".into()), "report: {report:#}");
+    let a = std::fs::read(t1.path().join("e2e-all-streams.mcap")).unwrap();
+    let b = std::fs::read(t2.path().join("e2e-all-streams.mcap")).unwrap();
+    let read = linear_read(&a);
+    assert!(read.problems.is_empty(), "{:#?}", read.problems);
+    for t in [
+        "/spacegrains/camera/a/image_raw",
+        "/spacegrains/wall/bottom/impacts",
+        "/spacegrains/wall/y_plus/impacts",
+        "/spacegrains/science",
+    ] {
+        assert!(read.per_topic.get(t).copied().unwrap_or(0) > 0, "no message on {t}: {:?}", read.per_topic);
+    }
+    assert!(a == b, "event-engine recordings differ between two runs with one seed");
+}
+
+#[test]
 fn sigkill_leaves_a_recording_readable_up_to_its_last_complete_chunk() {
     let tmp = TempDir::new("sigkill");
     let protocol = test_protocol("e2e-long-cameras.toml");

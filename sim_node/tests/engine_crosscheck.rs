@@ -102,7 +102,7 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64) -> Measured {
         let n_f = g.len() as f64;
         let mean_speed = g.vel.iter().map(|v| v.norm()).sum::<f64>() / n_f;
         temps.push(0.5 * g.mass[0] * mean_speed * mean_speed);
-        if k % 2 == 0 {
+        if k.is_multiple_of(2) {
             z.extend(g.pos.iter().map(|p| p.z));
         }
         let rep =

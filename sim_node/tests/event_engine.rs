@@ -37,10 +37,16 @@ fn closed_box(n: usize, eps: f64, mu: f64, v: f64, seed: u64) -> EventEngine {
         .map(|p| GrainInit {
             species: 0,
             pos: *p,
-            vel: Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0))
-                * v,
-            omega: Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0))
-                * (v / R),
+            vel: Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ) * v,
+            omega: Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ) * (v / R),
         })
         .collect();
     EventEngine::from_grains(c, &init).unwrap()

@@ -470,3 +470,16 @@ fn the_documented_example_parses() {
     let top = &p.schedule().commands[2];
     assert_eq!((top.t_s, top.piston, top.amplitude_m), (10.0, PistonSel::Top, 0.003));
 }
+
+#[test]
+fn engine_kind_is_read_and_checked() {
+    // Default dem; "event" selects the event-driven engine; anything else is refused with
+    // the field and its line.
+    let p = Protocol::from_toml_str(&minimal(""), "t").unwrap();
+    assert_eq!(p.engine().kind, crate::engine::EngineKind::Dem);
+    let p = Protocol::from_toml_str(&minimal("[engine]\nkind = \"event\"\n"), "t").unwrap();
+    assert_eq!(p.engine().kind, crate::engine::EngineKind::Event);
+    let text = minimal("[engine]\nkind = \"lammps\"\n");
+    let e = err(&text);
+    assert_eq!((e.field(), e.line()), (Some("engine.kind"), Some(line_of(&text, "lammps"))), "{e}");
+}

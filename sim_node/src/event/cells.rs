@@ -5,16 +5,21 @@
 
 use nalgebra::Vector3;
 
-/// The grid and its membership lists.
+/// The grid and its membership lists (intrusive doubly linked lists: one head per cell,
+/// next/prev per grain, so the 27-cell visit touches little memory).
 #[derive(Clone, Debug)]
 pub struct Grid {
     lo: Vector3<f64>,
     size: Vector3<f64>,
     n: [usize; 3],
-    members: Vec<Vec<u32>>,
-    slot: Vec<u32>,
+    head: Vec<u32>,
+    next: Vec<u32>,
+    prev: Vec<u32>,
     cell: Vec<u32>,
 }
+
+/// End of a cell's list.
+const NONE: u32 = u32::MAX;
 
 impl Grid {
     /// A grid over [lo, hi] with cells at least `min_size_m` wide, holding no grain yet.
@@ -30,8 +35,9 @@ impl Grid {
             lo,
             size,
             n,
-            members: vec![Vec::new(); n[0] * n[1] * n[2]],
-            slot: vec![0; grains],
+            head: vec![NONE; n[0] * n[1] * n[2]],
+            next: vec![NONE; grains],
+            prev: vec![NONE; grains],
             cell: vec![0; grains],
         }
     }
@@ -67,18 +73,35 @@ impl Grid {
     pub fn insert(&mut self, i: usize, c: [usize; 3]) {
         let k = self.index(c);
         self.cell[i] = k as u32;
-        self.slot[i] = self.members[k].len() as u32;
-        self.members[k].push(i as u32);
+        let h = self.head[k];
+        self.next[i] = h;
+        self.prev[i] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = i as u32;
+        }
+        self.head[k] = i as u32;
     }
 
     /// Removes grain `i` from its cell.
     pub fn remove(&mut self, i: usize) {
         let k = self.cell[i] as usize;
-        let s = self.slot[i] as usize;
-        let list = &mut self.members[k];
-        list.swap_remove(s);
-        if let Some(&moved) = list.get(s) {
-            self.slot[moved as usize] = s as u32;
+        let (p, nx) = (self.prev[i], self.next[i]);
+        if p == NONE {
+            self.head[k] = nx;
+        } else {
+            self.next[p as usize] = nx;
+        }
+        if nx != NONE {
+            self.prev[nx as usize] = p;
+        }
+    }
+
+    #[inline]
+    fn walk(&self, k: usize, f: &mut impl FnMut(u32)) {
+        let mut j = self.head[k];
+        while j != NONE {
+            f(j);
+            j = self.next[j as usize];
         }
     }
 
@@ -120,9 +143,7 @@ impl Grid {
         for z in range(2) {
             for y in range(1) {
                 for x in range(0) {
-                    for &j in &self.members[self.index([x, y, z])] {
-                        f(j);
-                    }
+                    self.walk(self.index([x, y, z]), &mut f);
                 }
             }
         }
@@ -130,7 +151,6 @@ impl Grid {
 
     /// Bytes held by the grid.
     pub fn memory_bytes(&self) -> usize {
-        self.members.iter().map(|m| m.capacity() * 4 + 24).sum::<usize>()
-            + (self.slot.len() + self.cell.len()) * 4
+        (self.head.len() + self.next.len() + self.prev.len() + self.cell.len()) * 4
     }
 }

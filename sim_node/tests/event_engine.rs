@@ -284,3 +284,52 @@ fn dense_column_under_fast_drive_finishes_or_stops_cleanly() {
         Err(other) => panic!("unexpected error {other}"),
     }
 }
+
+#[test]
+fn drive_ramps_commanded_mid_run_are_followed_without_overlap() {
+    // Set S, N = 400: at t = 0.15 s a telecommand ramps both pistons to 7 mm at 14 Hz over
+    // 50 ms (the smootherstep ramp raises |z''| beyond A(2πf)²); at 0.25 s a second one
+    // ramps back to 3 mm at 10 Hz with a phase change, queued behind nothing. Every event
+    // must keep grains apart and inside while the pistons follow the ramps.
+    use sim_node::instrument::drive::{apply, DriveCommand, MotorEnvelope, PistonSel};
+    let mut e = EventEngine::new(set_s(400, 0.9, 0.2)).unwrap();
+    let env = MotorEnvelope::default();
+    let steps_to = |e: &EventEngine, t: f64| ((t / e.dt_s()).round() as u64).saturating_sub(e.step_index());
+    let n = steps_to(&e, 0.15);
+    e.run_steps(n).unwrap();
+    let c1 = DriveCommand {
+        id: 1,
+        piston: PistonSel::Both,
+        amplitude_m: 0.007,
+        frequency_hz: 14.0,
+        phase_rad: None,
+        ramp_s: 0.05,
+    };
+    assert!(apply(&c1, &mut e, &env).accepted);
+    let seen = run_checked(&mut e, 15_000, 1e-9);
+    assert!(seen[1] > 300, "{seen:?}");
+    assert!(e.event_time_s() > 0.2, "the checked events must cover the whole ramp: t = {}", e.event_time_s());
+    let n = steps_to(&e, 0.25);
+    e.run_steps(n).unwrap();
+    let c2 = DriveCommand {
+        id: 2,
+        piston: PistonSel::Top,
+        amplitude_m: 0.003,
+        frequency_hz: 10.0,
+        phase_rad: Some(2.5),
+        ramp_s: 0.03,
+    };
+    assert!(apply(&c2, &mut e, &env).accepted);
+    let seen = run_checked(&mut e, 15_000, 1e-9);
+    assert!(seen[1] > 300, "{seen:?}");
+    assert!(
+        e.event_time_s() > 0.28,
+        "the checked events must cover the whole ramp: t = {}",
+        e.event_time_s()
+    );
+    // The pistons really are where the drive says, and every grain is between them.
+    let f = e.wall_frame();
+    let k = e.walls().top.kinematics(e.event_time_s());
+    assert_eq!(f.z_top_m, k.z_m);
+    assert!(e.grains().pos.iter().all(|p| p.z > f.z_bottom_m && p.z < f.z_top_m));
+}

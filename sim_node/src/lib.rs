@@ -11,6 +11,7 @@
 pub mod bus;
 pub mod diagnostics;
 pub mod engine;
+pub mod event;
 pub mod instrument;
 pub mod protocol;
 pub mod record;

@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
 use sim_node::bus::{Fanout, Pace, Pacer, PacingState, BUS_CHUNK_S};
-use sim_node::engine::{Fidelity, SoftSphereEngine};
+use sim_node::engine::{build_engine, EngineKind, Fidelity};
 use sim_node::instrument::camera::CameraConfig;
 use sim_node::instrument::drive::{DriveCommand, PistonSel};
 use sim_node::instrument::gravity::GravityProfile;
@@ -51,6 +51,11 @@ enum Command {
         /// Worker threads (results are identical whatever the number).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Engine: dem (soft spheres, the thesis's model) or event (event-driven hard spheres,
+        /// fast enough for real time); overrides the protocol's `[engine] kind`. Default: the
+        /// protocol's, else event under realtime pace and dem otherwise.
+        #[arg(long, value_parser = parse_engine)]
+        engine: Option<EngineKind>,
         #[command(flatten)]
         bus: BusArgs,
     },
@@ -104,6 +109,10 @@ fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
     }
 }
 
+fn parse_engine(s: &str) -> Result<EngineKind, String> {
+    s.parse()
+}
+
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
@@ -117,8 +126,8 @@ fn main() {
                 2
             }
         },
-        Command::Run { protocol, out, seed, fidelity, threads, bus } => {
-            match run(protocol, out, seed, fidelity, threads, bus) {
+        Command::Run { protocol, out, seed, fidelity, threads, engine, bus } => {
+            match run(protocol, out, seed, fidelity, threads, engine, bus) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -136,9 +145,16 @@ fn run(
     seed: Option<u64>,
     fidelity: Option<Fidelity>,
     threads: usize,
+    engine_kind: Option<EngineKind>,
     bus: BusArgs,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
+    let on_bus = bus.ros2 || bus.zenoh.is_some();
+    let pace = bus.pace.unwrap_or(if on_bus { Pace::Realtime } else { Pace::Max });
+    let kind = engine_kind.or(proto.engine().kind).unwrap_or(match pace {
+        Pace::Realtime => EngineKind::Event,
+        Pace::Max => EngineKind::Dem,
+    });
     let cfg = proto.sim_config(fidelity, seed)?;
     let seed = cfg.seed;
     let fid = if cfg.integration.steps_per_contact >= 100.0 { "paper" } else { "fast" };
@@ -168,13 +184,11 @@ fn run(
         .thread_name(|i| format!("engine-worker-{i}"))
         .build()?;
     // Build the engine (placement can still refuse) before anything is written.
-    let engine = pool.install(|| SoftSphereEngine::new(cfg.clone()))?;
+    let engine = pool.install(|| build_engine(kind, cfg.clone()))?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
     let mcap_path = out.join(format!("{stem}.mcap"));
     let catalogue = Catalogue::new(&bus.namespace).context("--namespace")?;
-    let on_bus = bus.ros2 || bus.zenoh.is_some();
-    let pace = bus.pace.unwrap_or(if on_bus { Pace::Realtime } else { Pace::Max });
     // Register the topics that have a source in this run (walls with a sensor, cameras if on).
     let sensor_walls: Vec<String> = icfg.force.walls.clone();
     let cameras_on = icfg.cameras.is_some();
@@ -202,7 +216,7 @@ fn run(
     meta.insert("protocol".into(), proto.name().to_string());
     meta.insert("protocol_file".into(), path.display().to_string());
     meta.insert("seed".into(), seed.to_string());
-    meta.insert("engine".into(), "dem".into());
+    meta.insert("engine".into(), kind.name().into());
     meta.insert("fidelity".into(), fid.into());
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
     meta.insert("pace".into(), pace.name().into());
@@ -364,7 +378,7 @@ fn run(
         protocol: proto.name().to_string(),
         seed,
         fidelity: fid.into(),
-        engine: "dem".into(),
+        engine: kind.name().into(),
         simulated_s: simulated,
         wall_s,
         real_time_factor: simulated / wall_s.max(1e-9),
@@ -393,7 +407,10 @@ fn run(
         eprintln!("error: writing the report {}: {e}", report_path.display());
     }
     println!("protocol   {} ({})", proto.name(), path.display());
-    println!("simulated  {simulated:.3} s of {duration:.3} s, {steps} steps, {grains} grains, {fid} fidelity, seed {seed}");
+    println!(
+        "simulated  {simulated:.3} s of {duration:.3} s, {steps} steps, {grains} grains, {} engine, {fid} fidelity, seed {seed}",
+        kind.name()
+    );
     println!("wall time  {wall_s:.1} s (real-time factor {:.2e})", report.real_time_factor);
     println!("regime     {final_regime} at the end");
     for o in &outcomes {

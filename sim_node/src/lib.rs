@@ -2,6 +2,8 @@
 //!
 //! * [`engine`]: the soft-sphere granular molecular-dynamics engine (PHYSICS.md §1–2).
 //! * [`diagnostics`]: the thesis's observables and analytic models (PHYSICS.md §4–5).
+//! * [`validation`]: validation cases against the thesis, runner and report (PHYSICS.md §6).
+//! * [`sweep`]: parameter grids and threshold bisections, resumable, exportable to Slurm.
 //!
 //! The engine knows nothing of ROS or of any transport: it is driven by plain
 //! Rust calls and exposes plain Rust data.
@@ -11,3 +13,5 @@ pub mod engine;
 pub mod instrument;
 pub mod protocol;
 pub mod record;
+pub mod sweep;
+pub mod validation;

@@ -19,6 +19,8 @@ use sim_node::instrument::twin::{Instrument, InstrumentConfig};
 use sim_node::protocol::{self, Observation, Protocol};
 use sim_node::record::{McapSink, ProtocolEventOut, RunReport};
 
+mod study;
+
 /// The SpaceGrains digital twin.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about = None)]
@@ -54,6 +56,11 @@ enum Command {
         /// Protocol file.
         protocol: PathBuf,
     },
+    /// Run validation cases against the thesis and write the report (exit 1 if one fails).
+    Validate(study::ValidateArgs),
+    /// Parameter sweeps: run, resume, export to Slurm, merge.
+    #[command(subcommand)]
+    Sweep(study::SweepCommand),
 }
 
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
@@ -77,6 +84,8 @@ fn main() {
                 2
             }
         },
+        Command::Validate(args) => study::validate(args),
+        Command::Sweep(cmd) => study::sweep(cmd),
         Command::Run { protocol, out, seed, fidelity, threads } => {
             match run(protocol, out, seed, fidelity, threads) {
                 Ok(code) => code,

@@ -1,0 +1,116 @@
+//! `sim_node validate --quick` is the CI subset of the validation against the thesis
+//! (issue 7): binary collision, analytic constants, Haff cooling and one Falcon regime
+//! check at reduced size. Every case states its thesis value and tolerance in
+//! recordings/validation/*.toml; this test fails if any of them fails.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn fresh_dir(tag: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("validate_cli").join(tag);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn quick_subset_passes_and_writes_the_report() {
+    let out = fresh_dir("quick");
+    let o = Command::new(SIM_NODE)
+        .current_dir(repo_root())
+        .args(["validate", "--quick", "--jobs", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "validate --quick failed ({:?}):\n{stdout}\n{stderr}", o.status);
+    // One line per quick case, each a pass.
+    let ids = ["binary-collision", "analytic-constants", "falcon-aggregate-quick", "haff-cooling"];
+    for id in ids {
+        let line = stdout
+            .lines()
+            .find(|l| l.contains(&format!(" {id}:")))
+            .unwrap_or_else(|| panic!("no line for {id}:\n{stdout}"));
+        assert!(line.starts_with("pass"), "{line}");
+    }
+    let case_lines = stdout.lines().filter(|l| l.contains(" target ")).count();
+    assert_eq!(case_lines, ids.len(), "{stdout}");
+    // The report: the table with every case and its measured and thesis values.
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains(
+        "| target | case | quantity | measured | thesis | tolerance | result | fidelity | run time |"
+    ));
+    for id in ids {
+        assert!(report.contains(&format!("| {id} |")), "{id} missing from the table:\n{report}");
+    }
+    assert!(report.contains("`eps_grain_grain` | 0.9"), "{report}");
+    // Result files, one per case, that the report can be regenerated from.
+    for id in ids {
+        assert!(out.join("results").join(format!("{id}.json")).is_file());
+    }
+}
+
+#[test]
+fn a_wrong_thesis_value_fails_the_case_and_the_exit_code() {
+    // The comparison is real: the same measurement against a wrong "thesis" value fails.
+    let dir = fresh_dir("wrong");
+    let cases = dir.join("cases");
+    std::fs::create_dir_all(&cases).unwrap();
+    let text =
+        std::fs::read_to_string(repo_root().join("recordings/validation/analytic-constants.toml")).unwrap();
+    let wrong = text.replace("thesis = 6.3513", "thesis = 6.30");
+    assert_ne!(wrong, text);
+    std::fs::write(cases.join("analytic-constants.toml"), wrong).unwrap();
+    let o = Command::new(SIM_NODE)
+        .args(["validate", "--cases-dir"])
+        .arg(&cases)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{stdout}");
+    assert!(stdout.starts_with("FAIL"), "{stdout}");
+    let report = std::fs::read_to_string(dir.join("out/report.md")).unwrap();
+    assert!(report.contains("`xi_0_9` | 6.3513 | 6.3 | ± 0.1% | **FAIL**"), "{report}");
+}
+
+#[test]
+fn expensive_cases_are_listed_as_not_run_with_their_cost() {
+    let out = fresh_dir("not_run");
+    let o = Command::new(SIM_NODE)
+        .current_dir(repo_root())
+        .args(["validate", "maxwell-demon", "falcon-regimes", "--budget-core-s", "60", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}");
+    for id in ["maxwell-demon", "falcon-regimes"] {
+        let line = stdout.lines().find(|l| l.contains(id)).unwrap();
+        assert!(line.starts_with("not run") && line.contains(" h of one core"), "{line}");
+    }
+}
+
+#[test]
+fn bad_case_files_and_unknown_cases_exit_2_naming_the_problem() {
+    let dir = fresh_dir("bad");
+    std::fs::write(dir.join("bad.toml"), "id = \"bad\"\ntarget = 1\ntitle = \"t\"\nsource = \"s\"\n[measure]\nkind = \"analytic_constants\"\n[[expect]]\nquantity = \"xi_0_9\"\nthesis = 6.35\ntolerance = { one_of = [\"I\"] }\n").unwrap();
+    let o = Command::new(SIM_NODE).args(["validate", "--cases-dir"]).arg(&dir).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("bad.toml") && stderr.contains("xi_0_9"), "{stderr}");
+    let o =
+        Command::new(SIM_NODE).current_dir(repo_root()).args(["validate", "no-such-case"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr.contains("no case 'no-such-case'"), "{stderr}");
+}

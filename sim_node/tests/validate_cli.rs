@@ -114,3 +114,20 @@ fn bad_case_files_and_unknown_cases_exit_2_naming_the_problem() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr.contains("no case 'no-such-case'"), "{stderr}");
 }
+
+#[test]
+fn every_shipped_case_and_sweep_file_loads() {
+    let cases = sim_node::validation::Case::load_dir(&repo_root().join("recordings/validation")).unwrap();
+    let targets: std::collections::BTreeSet<u32> = cases.iter().map(|c| c.target).collect();
+    for t in [1, 2, 4, 6, 7, 13, 14, 16, 19, 23] {
+        assert!(targets.contains(&t), "no case for PHYSICS.md §6 target {t}");
+    }
+    for c in &cases {
+        assert!(c.measure.estimated_core_s().unwrap() > 0.0, "{}", c.id);
+    }
+    for e in std::fs::read_dir(repo_root().join("recordings/sweeps")).unwrap() {
+        let p = e.unwrap().path();
+        let spec = sim_node::sweep::SweepSpec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(!spec.points().unwrap().is_empty());
+    }
+}

@@ -99,6 +99,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         .map_err(|e| err(name, e))?;
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("packing fraction η (L³)")
         .y_desc("grain radius R (mm)")
         .draw()
@@ -191,6 +192,7 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
         .map_err(|e| err(name, e))?;
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("packing fraction φ at threshold (ℓ²(L+2A))")
         .y_desc("δ/R")
         .draw()
@@ -256,6 +258,7 @@ fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, Valida
         .map_err(|e| err(name, e))?;
     chart
         .configure_mesh()
+        .light_line_style(WHITE)
         .x_desc("amplitude ratio a = A_c/A_h")
         .y_desc("z_cl (mm, towards the cold plate)")
         .draw()
@@ -310,7 +313,13 @@ fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..8000.0, 0.0..1.05)
         .map_err(|e| err(name, e))?;
-    chart.configure_mesh().x_desc("N").y_desc("n_i/N (largest first)").draw().map_err(|e| err(name, e))?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("N")
+        .y_desc("n_i/N (largest first)")
+        .draw()
+        .map_err(|e| err(name, e))?;
     let thesis = vec![
         (0.0, 0.25),
         (808.0, 0.25),
@@ -371,9 +380,15 @@ fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_max, 0.0..1.05)
+        .build_cartesian_2d(0.0..t_max, 0.3..1.02)
         .map_err(|e| err(name, e))?;
-    chart.configure_mesh().x_desc("t (ms)").y_desc("⟨|v|⟩ / v₀").draw().map_err(|e| err(name, e))?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("t (ms)")
+        .y_desc("⟨|v|⟩ / v₀")
+        .draw()
+        .map_err(|e| err(name, e))?;
     let first = |n: &str| series(results, 23, n).into_iter().next().cloned();
     for (n, label, c) in [
         ("haff_thesis", "thesis τ_H = 2/[v₀(1−ε²)n_Vσ]", RGBColor(200, 30, 30)),
@@ -400,6 +415,7 @@ fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 15))

@@ -82,6 +82,9 @@ pub struct CaseResult {
     pub deviations: Option<String>,
     /// Why not run, or the error.
     pub reason: Option<String>,
+    /// The case as it was run (JSON), so that `--reuse` only reuses results of an unchanged case.
+    #[serde(default)]
+    pub case_json: String,
 }
 
 /// Options of a validation run.
@@ -126,12 +129,14 @@ pub fn run_case(
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<CaseResult, ValidationError> {
     let result_path = opts.out_dir.join("results").join(format!("{}.json", case.id));
+    let case_json = serde_json::to_string(case)
+        .map_err(|e| ValidationError::Parse { path: case.id.clone(), message: e.to_string() })?;
     if opts.reuse {
         if let Some(r) = std::fs::read_to_string(&result_path)
             .ok()
             .and_then(|t| serde_json::from_str::<CaseResult>(&t).ok())
         {
-            if r.status != CaseStatus::NotRun && r.status != CaseStatus::Error {
+            if r.status != CaseStatus::NotRun && r.status != CaseStatus::Error && r.case_json == case_json {
                 progress(&format!("{}: reusing {}", case.id, result_path.display()));
                 return Ok(r);
             }
@@ -152,6 +157,7 @@ pub fn run_case(
         engine: "soft-sphere DEM (velocity Verlet, calibrated ν)".into(),
         deviations: case.deviations.clone(),
         reason: None,
+        case_json,
     };
     if estimated_core_s > opts.budget_core_s {
         result.reason = Some(format!(

@@ -51,7 +51,11 @@ fn quick_subset_passes_and_writes_the_report() {
     for id in ids {
         assert!(report.contains(&format!("| {id} |")), "{id} missing from the table:\n{report}");
     }
-    assert!(report.contains("`eps_grain_grain` | 0.9"), "{report}");
+    let row = report.lines().find(|l| l.contains("`eps_grain_grain`")).unwrap();
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let measured: f64 = cells[4].parse().unwrap();
+    assert!((measured - 0.9).abs() <= 0.003, "{row}");
+    assert_eq!(&cells[5..8], &["0.9", "± 0.003", "pass"], "{row}");
     // Result files, one per case, that the report can be regenerated from.
     for id in ids {
         assert!(out.join("results").join(format!("{id}.json")).is_file());

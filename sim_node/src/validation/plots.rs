@@ -95,7 +95,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..0.2, 0.10..0.36)
+        .build_cartesian_2d(0.0..0.2, 0.10..0.42)
         .map_err(|e| err(name, e))?;
     chart
         .configure_mesh()
@@ -105,11 +105,15 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         .draw()
         .map_err(|e| err(name, e))?;
     let fit = FalconFrontierFit::A2P5_F30;
-    let radii: Vec<f64> = (0..=240).map(|i| 0.10 + 0.26 * i as f64 / 240.0).collect();
+    // The three frontiers meet at the triple point where η_c(R) = η*: each is drawn on its
+    // own side of it only (PRE11 Fig 5).
+    let eta_star = 0.1266;
+    let r_triple_mm = (fit.r_clust_m + fit.delta_clust_m - fit.delta_clust_m / eta_star) * 1e3;
+    let radii: Vec<f64> = (0..=400).map(|i| 0.10 + 0.32 * i as f64 / 400.0).collect();
     let gas_cluster: Vec<(f64, f64)> = radii
         .iter()
+        .filter(|&&r| r <= r_triple_mm)
         .filter_map(|&r| fit.eta_gas_cluster(r * 1e-3).map(|e| (e, r)))
-        .filter(|(e, _)| *e <= 0.2)
         .collect();
     chart
         .draw_series(LineSeries::new(gas_cluster, BLACK.stroke_width(2)))
@@ -119,6 +123,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
     let v_cube = 1e-6_f64; // (10 mm)³
     let cluster_agg: Vec<(f64, f64)> = radii
         .iter()
+        .filter(|&&r| r <= r_triple_mm)
         .map(|&r| {
             let rm = r * 1e-3;
             (fit.n_bouncing_aggregate(rm) * 4.0 / 3.0 * std::f64::consts::PI * rm.powi(3) / v_cube, r)
@@ -133,7 +138,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(2)));
     let purple = RGBColor(140, 60, 160);
     chart
-        .draw_series(LineSeries::new(vec![(0.1266, 0.10), (0.1266, 0.36)], purple.stroke_width(2)))
+        .draw_series(LineSeries::new(vec![(eta_star, r_triple_mm), (eta_star, 0.42)], purple.stroke_width(2)))
         .map_err(|e| err(name, e))?
         .label("gas → aggregate η* = 0.127, PRE11 eq 7")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], purple.stroke_width(2)));
@@ -162,7 +167,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(SeriesLabelPosition::LowerRight)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 15))
@@ -193,7 +198,7 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
     chart
         .configure_mesh()
         .light_line_style(WHITE)
-        .x_desc("packing fraction φ at threshold (ℓ²(L+2A))")
+        .x_desc("packing fraction φ at threshold, volume l²(L+2A)")
         .y_desc("δ/R")
         .draw()
         .map_err(|e| err(name, e))?;
@@ -230,6 +235,7 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
         .legend(move |(x, y)| Circle::new((x + 10, y), 5, blue.filled()));
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperMiddle)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 15))

@@ -109,3 +109,82 @@ pub fn bisect(
     evals.sort_by_key(|r| r.setup.n);
     Ok(BisectOutcome { n_gas: lo, n_clustered: hi, bracket_ok, evaluations: evals })
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::validation::setup::{CellKind, FidelityName, RunObservables};
+    use crate::validation::write_atomic;
+
+    fn observables(n: usize, regime: &str) -> RunObservables {
+        RunObservables {
+            n,
+            radius_m: 5e-4,
+            packing_fraction: 0.0,
+            regime: regime.into(),
+            t_z: 0.0,
+            t_xy: 0.0,
+            ks_threshold: 1.628,
+            central_density_ratio: 1.0,
+            cluster_fraction: 0.0,
+            cluster_packing_fraction: 0.0,
+            caged_fraction: 0.0,
+            median_z_m: 0.0,
+            thickness_m: 0.0,
+            compartment_fractions: [0.25; 4],
+            mean_speed_m_s: 0.0,
+            samples: 1,
+            dt_s: 1e-6,
+            steps: 0,
+            wall_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn bisection_brackets_the_threshold_from_stored_points_without_running() {
+        // Every N in [100, 200] already has a result file (gas below 163, cluster from 163):
+        // the bisection must read them, run nothing, and stop within the resolution.
+        let dir = std::env::temp_dir().join(format!("sg-bisect-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let base = RunSetup {
+            cell: CellKind::Piston,
+            n: 0,
+            radius_mm: None,
+            side_mm: None,
+            gap_mm: None,
+            amplitude_mm: None,
+            ratio: None,
+            frequency_hz: None,
+            duration_s: 1.0,
+            stats_from_s: None,
+            fidelity: FidelityName::Fast,
+            seed: 0,
+        };
+        for n in 100..=200 {
+            let p = point(&base, n);
+            let r = PointResult {
+                key: p.key.clone(),
+                params: p.params.clone(),
+                setup: p.setup.clone(),
+                observables: observables(n, if n < 163 { "I" } else { "III" }),
+                finished_unix_s: 0.0,
+            };
+            let path = crate::sweep::grid::point_path(&dir, &p.key);
+            write_atomic(&path, &serde_json::to_vec(&r).unwrap()).unwrap();
+        }
+        let spec = BisectSpec { n_lo: 100, n_hi: 200, resolution: 10 };
+        let out = bisect(&dir, &base, &spec, 2, &|_| {}).unwrap();
+        assert!(out.bracket_ok);
+        assert!(out.n_gas < 163 && out.n_clustered >= 163, "{} {}", out.n_gas, out.n_clustered);
+        assert!(out.n_clustered - out.n_gas <= 10);
+        let visited: Vec<usize> = out.evaluations.iter().map(|e| e.setup.n).collect();
+        assert_eq!(visited, vec![100, 150, 162, 168, 175, 200]);
+        assert_eq!(evaluations_needed(&spec), 6);
+        // A bracket that does not hold gives no threshold.
+        let bad = BisectSpec { n_lo: 170, n_hi: 200, resolution: 10 };
+        let out = bisect(&dir, &base, &bad, 1, &|_| {}).unwrap();
+        assert!(!out.bracket_ok && out.threshold_n().is_nan());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -143,7 +143,18 @@ fn validate_inner(args: ValidateArgs) -> Result<i32> {
         command.push_str(c);
     }
     command.push_str(&format!(" --out {}", args.out.display()));
-    report::write_report(&args.out, &results, &figures, note.as_deref(), &command)?;
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| {
+            l.split_whitespace().next().map(|x| format!(", load average {x} when the report was written"))
+        })
+        .unwrap_or_default();
+    let context = format!(
+        "Machine: {} cores{load}; build: {}.",
+        cores(),
+        if cfg!(debug_assertions) { "dev profile (engine at opt-level 3)" } else { "release" }
+    );
+    report::write_report(&args.out, &results, &figures, note.as_deref(), &command, &context)?;
     println!("report: {}", args.out.join("report.md").display());
     let bad = results.iter().any(|r| matches!(r.status, CaseStatus::Fail | CaseStatus::Error));
     Ok(if bad { 1 } else { 0 })

@@ -130,6 +130,10 @@ pub struct Measurement {
     pub fidelity: String,
     /// Particle-steps computed.
     pub particle_steps: f64,
+    /// Wall-clock time of the simulations (s), summed over runs, including runs reused from
+    /// their point files.
+    #[serde(default)]
+    pub run_wall_s: f64,
 }
 
 /// Where and how a measurement runs.
@@ -292,6 +296,7 @@ fn add_run(m: &mut Measurement, label: &str, setup: &RunSetup, o: &RunObservable
     put("traps", traps(o) as f64);
     m.labels.insert(format!("regime.{label}"), o.regime.clone());
     m.particle_steps += o.n as f64 * o.steps as f64;
+    m.run_wall_s += o.wall_s;
     m.fidelity = setup.fidelity.name().to_string();
     let push = |m: &mut Measurement, name: &str, x: f64, y: f64, tag: &str| {
         if let Some(s) = m.series.iter_mut().find(|s| s.name == name) {

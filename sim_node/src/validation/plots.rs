@@ -95,7 +95,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..0.2, 0.10..0.42)
+        .build_cartesian_2d(0.0..0.27, 0.10..0.42)
         .map_err(|e| err(name, e))?;
     chart
         .configure_mesh()

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::runner::{human_duration, CaseResult, CaseStatus};
+use super::runner::{human_duration, run_time_s, CaseResult, CaseStatus};
 use super::{write_atomic, ValidationError};
 
 /// A figure to embed: file name and caption.
@@ -61,7 +61,7 @@ pub fn write_report(
                 for (i, c) in r.checks.iter().enumerate() {
                     let unit = if c.unit.is_empty() { String::new() } else { format!(" {}", c.unit) };
                     let (id, fid_cell, time) = if i == 0 {
-                        (r.id.as_str(), fid, format!("{:.1} s", r.wall_s))
+                        (r.id.as_str(), fid, format!("{:.1} s", run_time_s(r)))
                     } else {
                         ("", "", String::new())
                     };
@@ -107,7 +107,11 @@ pub fn write_report(
                 writeln!(s, "{}: {reason}.", if r.status == CaseStatus::Error { "Error" } else { "Not run" });
         }
         if let Some(m) = &r.measurement {
-            let _ = writeln!(s, "Particle-steps: {:.3e}; wall time {:.1} s.\n", m.particle_steps, r.wall_s);
+            let _ = writeln!(
+                s,
+                "Particle-steps: {:.3e}; simulation wall time {:.1} s (this invocation: {:.1} s).\n",
+                m.particle_steps, m.run_wall_s, r.wall_s
+            );
             for n in &m.notes {
                 let _ = writeln!(s, "- {n}");
             }

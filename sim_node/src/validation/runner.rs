@@ -173,7 +173,10 @@ pub fn run_case(
             jobs: opts.jobs,
         };
         match case.measure.run(&ctx, progress) {
-            Ok(m) => {
+            Ok(mut m) => {
+                if m.run_wall_s == 0.0 {
+                    m.run_wall_s = started.elapsed().as_secs_f64();
+                }
                 result.checks = compare(case, &m);
                 result.status =
                     if result.checks.iter().all(|c| c.pass) { CaseStatus::Pass } else { CaseStatus::Fail };
@@ -192,6 +195,11 @@ pub fn run_case(
     })?;
     write_atomic(&result_path, &json)?;
     Ok(result)
+}
+
+/// Wall-clock time of the case's simulations (s), reused runs included.
+pub fn run_time_s(r: &CaseResult) -> f64 {
+    r.measurement.as_ref().map(|m| m.run_wall_s).filter(|t| *t > 0.0).unwrap_or(r.wall_s)
 }
 
 /// "3.2 h", "12 min", "40 s".
@@ -223,7 +231,7 @@ pub fn summary_line(r: &CaseResult) -> String {
         .collect();
     let tail = match r.status {
         CaseStatus::NotRun | CaseStatus::Error => r.reason.clone().unwrap_or_default(),
-        _ => format!("{}; {:.1} s", detail.join(", "), r.wall_s),
+        _ => format!("{}; {:.1} s", detail.join(", "), run_time_s(r)),
     };
     format!("{:<7} target {:>2} {}: {}", r.status.word(), r.target, r.id, tail)
 }

@@ -21,8 +21,8 @@ pub struct ValidateArgs {
     /// Folder of the case files.
     #[arg(long, default_value = "recordings/validation")]
     cases_dir: PathBuf,
-    /// Report folder (report.md, PNGs, results/, work/).
-    #[arg(long, default_value = "docs/validation")]
+    /// Report folder (report.md, PNGs, results/, work/); the shipped report is docs/validation.
+    #[arg(long, default_value = "out/validation")]
     out: PathBuf,
     /// Cases estimated to cost more than this many single-core seconds are listed as not run.
     #[arg(long, default_value_t = 900.0)]

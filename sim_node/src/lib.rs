@@ -4,6 +4,8 @@
 //! * [`diagnostics`]: the thesis's observables and analytic models (PHYSICS.md §4–5).
 //! * [`bus`]: the node on a ROS 2 bus: outputs fanned out to MCAP and transports, drive
 //!   commands from the bus, real-time pacing.
+//! * [`validation`]: validation cases against the thesis, runner and report (PHYSICS.md §6).
+//! * [`sweep`]: parameter grids and threshold bisections, resumable, exportable to Slurm.
 //!
 //! The engine knows nothing of ROS or of any transport: it is driven by plain
 //! Rust calls and exposes plain Rust data.
@@ -15,3 +17,5 @@ pub mod event;
 pub mod instrument;
 pub mod protocol;
 pub mod record;
+pub mod sweep;
+pub mod validation;

@@ -21,6 +21,7 @@ use sim_node::protocol::{self, Observation, Protocol};
 use sim_node::record::{McapSink, ProtocolEventOut, RunReport};
 
 mod sim_node_bus;
+mod study;
 
 /// The SpaceGrains digital twin.
 #[derive(Parser, Debug)]
@@ -64,6 +65,11 @@ enum Command {
         /// Protocol file.
         protocol: PathBuf,
     },
+    /// Run validation cases against the thesis and write the report (exit 1 if one fails).
+    Validate(study::ValidateArgs),
+    /// Parameter sweeps: run, resume, export to Slurm, merge.
+    #[command(subcommand)]
+    Sweep(study::SweepCommand),
 }
 
 /// The bus options of `run` (docs/ICD.md "DDS", "Commands and pacing").
@@ -126,6 +132,8 @@ fn main() {
                 2
             }
         },
+        Command::Validate(args) => study::validate(args),
+        Command::Sweep(cmd) => study::sweep(cmd),
         Command::Run { protocol, out, seed, fidelity, threads, engine, bus } => {
             match run(protocol, out, seed, fidelity, threads, engine, bus) {
                 Ok(code) => code,

@@ -14,7 +14,8 @@ definitions of spacegrains_msgs (registered with rosbags). The script
 
 1. opens a client session on the endpoint (multicast scouting off);
 2. subscribes to `**` and to each expected key; prints `READY`;
-3. for each expected topic, waits for messages, decodes them with rosbags and checks the given
+3. for each expected topic, waits for messages (and, as a late joiner, for the one message the
+   twin published on its latched topic before the script started, from the publication cache), decodes them with rosbags and checks the given
    field values and the 33-byte rmw_zenoh attachment (sequence number, source time, GID);
 4. reads the liveliness tokens under `@ros2_lv/<domain>/**`;
 5. puts a DriveCommand (CDR, with attachment) on the command key, then sends a SetDrive query
@@ -35,6 +36,7 @@ import threading
 import time
 
 import zenoh
+import zenoh.ext
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 
@@ -129,6 +131,25 @@ def main():
     subs = [session.declare_subscriber("**", on_any)]
     for key in specific:
         subs.append(session.declare_subscriber(key, on_specific))
+
+    # A late joiner on the latched topic, as rmw_zenoh's TRANSIENT_LOCAL subscription is: an
+    # advanced subscriber that detects late publishers and queries their cache. The twin
+    # published its one message before this script started.
+    latched = spec.get("latched")
+    latched_samples = []
+    if latched:
+        def on_latched(sample):
+            with lock:
+                latched_samples.append((sample.payload.to_bytes(), sample.attachment and sample.attachment.to_bytes()))
+
+        subs.append(
+            zenoh.ext.declare_advanced_subscriber(
+                session,
+                latched["key"],
+                on_latched,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+            )
+        )
     time.sleep(0.5)
     print("READY", flush=True)
 
@@ -136,7 +157,7 @@ def main():
     deadline = time.time() + spec.get("timeout_s", 20)
     while time.time() < deadline:
         with lock:
-            if all(len(v) >= 3 for v in specific.values()):
+            if all(len(v) >= 3 for v in specific.values()) and (not latched or latched_samples):
                 break
         time.sleep(0.05)
     with lock:
@@ -193,6 +214,23 @@ def main():
             checked[topic["stamp_field"]] = t_ns
             if t_ns != atts[0]["source_timestamp_ns"]:
                 failures.append(f"{topic['name']}: {topic['stamp_field']} = {t_ns} ns, attachment says {atts[0]}")
+
+    if latched:
+        with lock:
+            got = list(latched_samples)
+        result["latched"] = {"count": len(got)}
+        if len(got) != 1:
+            failures.append(f"{latched['name']}: late joiner got {len(got)} messages from the cache (expected 1)")
+        else:
+            payload, att = got[0]
+            a = decode_attachment(att)
+            result["latched"]["attachment"] = a
+            if a is None or "invalid" in a or a["sequence_number"] != 1 or a["source_timestamp_ns"] != latched["stamp_ns"]:
+                failures.append(f"{latched['name']}: cached message attachment {a}")
+            msg = typestore.deserialize_cdr(payload, latched["ros_type"])
+            for path, want in latched["fields"].items():
+                if get_field(msg, path) != want:
+                    failures.append(f"{latched['name']}: {path} = {get_field(msg, path)!r}, expected {want!r}")
 
     # 4. Liveliness tokens.
     tokens = []

@@ -25,9 +25,10 @@
 //! environment variable `SPACEGRAINS_ZENOH_ALLOW_NETWORK=1` is set, in which case the transport
 //! opens it and warns on stderr.
 //!
-//! Not implemented: the publication cache that rmw_zenoh's advanced publisher keeps for
-//! TRANSIENT_LOCAL topics (`<ns>/drive/state` is published as a volatile topic; a late joiner
-//! gets the next periodic message, 10 ms of simulated time later at most).
+//! TRANSIENT_LOCAL topics (`<ns>/drive/state`) are published as rmw_zenoh does: through
+//! zenoh-ext's advanced publisher with a cache of `depth` samples, publisher detection and a
+//! sporadic heartbeat every 500 ms, so that a late-joining advanced subscriber (rmw_zenoh's
+//! TRANSIENT_LOCAL subscription) gets the last message at once.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -45,6 +46,8 @@ use ::zenoh::qos::CongestionControl;
 use ::zenoh::query::{Query, Queryable};
 use ::zenoh::{Session, Wait};
 use msgs::catalogue::{Catalogue, Direction, TopicSpec};
+use msgs::qos::Durability;
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
 use crate::bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 use crate::rmw_zenoh::{data_key, gid_from_token, Attachment, EntityKind, NodeIdentity, GID_LEN};
@@ -240,9 +243,35 @@ impl Counters {
     }
 }
 
+/// Heartbeat period of a TRANSIENT_LOCAL publisher (rmw_zenoh's
+/// `SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD`).
+const HEARTBEAT_PERIOD: Duration = Duration::from_millis(500);
+
+/// A Zenoh publisher: plain, or advanced (with a publication cache) for TRANSIENT_LOCAL.
+enum AnyPublisher {
+    Plain(Publisher<'static>),
+    Cached(AdvancedPublisher<'static>),
+}
+
+impl AnyPublisher {
+    fn put(&self, payload: ZBytes, attachment: ZBytes) -> ::zenoh::Result<()> {
+        match self {
+            Self::Plain(p) => p.put(payload).attachment(attachment).wait(),
+            Self::Cached(p) => p.put(payload).attachment(attachment).wait(),
+        }
+    }
+
+    fn key_expr(&self) -> &KeyExpr<'static> {
+        match self {
+            Self::Plain(p) => p.key_expr(),
+            Self::Cached(p) => p.key_expr(),
+        }
+    }
+}
+
 /// One declared publisher, owned by the worker.
 struct Outlet {
-    publisher: Publisher<'static>,
+    publisher: AnyPublisher,
     gid: [u8; GID_LEN],
     sequence_number: i64,
 }
@@ -304,11 +333,19 @@ impl ZenohTransport {
         let mut worker_outlets = Vec::new();
         for spec in catalogue.by_direction(Direction::Published) {
             let key = owned_key(&spec.name, topic_key(cfg.domain_id, spec)?)?;
-            let publisher = session
-                .declare_publisher(key)
-                .congestion_control(CongestionControl::Drop)
-                .wait()
-                .map_err(|e| declare(&spec.name, format!("publisher: {e}")))?;
+            let builder = session.declare_publisher(key).congestion_control(CongestionControl::Drop);
+            let publisher = match spec.qos.durability {
+                Durability::Volatile => builder.wait().map(AnyPublisher::Plain),
+                Durability::TransientLocal => builder
+                    .cache(CacheConfig::default().max_samples(spec.qos.depth().max(1) as usize))
+                    .sample_miss_detection(
+                        MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT_PERIOD),
+                    )
+                    .publisher_detection()
+                    .wait()
+                    .map(AnyPublisher::Cached),
+            }
+            .map_err(|e| declare(&spec.name, format!("publisher: {e}")))?;
             let (token, gid) = entity_token(&node, take_id(), EntityKind::Publisher, spec)?;
             tokens.push(declare_token(&session, &spec.name, token)?);
             outlets.insert(spec.name.clone(), worker_outlets.len());
@@ -451,11 +488,8 @@ fn run_worker(
                     source_timestamp_ns: stamp_ns,
                     source_gid: outlet.gid,
                 };
-                let result = outlet
-                    .publisher
-                    .put(ZBytes::from(cdr))
-                    .attachment(ZBytes::from(attachment.encode().to_vec()))
-                    .wait();
+                let result =
+                    outlet.publisher.put(ZBytes::from(cdr), ZBytes::from(attachment.encode().to_vec()));
                 match result {
                     Ok(()) => counters.sent.fetch_add(1, Ordering::Relaxed),
                     Err(e) => {

@@ -4,7 +4,9 @@
 //! Twin → Python: Imu, WrenchStamped, Image and Clock messages (encoded with msgs::encode_cdr)
 //! arrive on their rmw_zenoh keys and on `**`, decode with rosbags to the values sent, carry
 //! the 33-byte attachment (consecutive sequence numbers, the source time given to publish, a
-//! constant GID); the liveliness tokens of the node, its publishers, subscription and service
+//! constant GID); a late-joining advanced subscriber (rmw_zenoh's TRANSIENT_LOCAL subscription)
+//! gets the one DriveState published before it existed, from the publication cache; the
+//! liveliness tokens of the node, its publishers, subscription and service
 //! are there, in rmw_zenoh's format.
 //! Python → twin: a DriveCommand put on the command key comes out of `poll` with the fields
 //! sent; a SetDrive query comes out as a request, and `respond` reaches the Python querier
@@ -26,7 +28,7 @@ use msgs::catalogue::{Camera, Catalogue, Piston, TopicKey, Wall};
 use msgs::geometry_msgs::{Vector3, Wrench, WrenchStamped};
 use msgs::rosgraph_msgs::Clock;
 use msgs::sensor_msgs::{Image, Imu};
-use msgs::spacegrains_msgs::{DriveCommand, SetDriveRequest, SetDriveResponse};
+use msgs::spacegrains_msgs::{DriveCommand, DriveState, SetDriveRequest, SetDriveResponse};
 use msgs::std_msgs::Header;
 use msgs::{decode_cdr, encode_cdr};
 use serde_json::json;
@@ -66,6 +68,19 @@ fn interop_body() {
     let config = repo_root().join("config/zenoh-peer-loopback.json5");
     let mut transport = ZenohTransport::open(&cfg, &config, &catalogue).unwrap();
     let zid = transport.session_id();
+
+    // One message on the latched topic before any subscriber exists: only the publication
+    // cache can hand it to the late joiner.
+    let drive_state = catalogue.get(TopicKey::DriveState).unwrap().clone();
+    let latched_stamp_ns = 123_000_000;
+    let state_msg = DriveState {
+        header: header(latched_stamp_ns, "cell"),
+        frequency_hz: 31.5,
+        last_command_id: 77,
+        ..DriveState::default()
+    };
+    transport.publish(&drive_state, latched_stamp_ns, &encode_cdr(&state_msg).unwrap()).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
 
     let accel = catalogue.get(TopicKey::PistonAccel(Piston::Bottom)).unwrap().clone();
     let force = catalogue.get(TopicKey::WallForce(Wall::Top)).unwrap().clone();
@@ -123,7 +138,10 @@ fn interop_body() {
             "spacegrains_msgs/msg/DriveCommand": msgs::definition_text("spacegrains_msgs/msg/DriveCommand").unwrap(),
             "spacegrains_msgs/srv/SetDrive_Request": req_text,
             "spacegrains_msgs/srv/SetDrive_Response": resp_text,
+            "spacegrains_msgs/msg/DriveState": msgs::definition_text("spacegrains_msgs/msg/DriveState").unwrap(),
         },
+        "latched": {"name": drive_state.name, "key": key(&drive_state), "ros_type": drive_state.ros_type,
+                    "stamp_ns": latched_stamp_ns, "fields": {"frequency_hz": 31.5, "last_command_id": 77}},
         "topics": [
             {"name": accel.name, "key": key(&accel), "ros_type": accel.ros_type, "stamps_ns": stamps_ns, "stamp_field": "header.stamp",
              "fields": {"linear_acceleration.z": ACCEL_Z_M_S2, "header.frame_id": "piston_bottom",

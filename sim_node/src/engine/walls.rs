@@ -268,33 +268,41 @@ impl PistonDrive {
     /// |A''| ≤ 5.774ΔA/T², Θ' ≤ 2π f_max + 15|Δφ|/(8T), |Θ''| ≤ 2π·15|Δf|/(8T) + 5.774|Δφ|/T².
     /// The event-driven engine uses it to step collision predictions safely.
     pub fn acceleration_bound_mps2(&self) -> f64 {
-        let two_pi = 2.0 * std::f64::consts::PI;
-        let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
-        self.segments
-            .iter()
-            .map(|s| {
-                let a_max = s.from.amplitude_m.abs().max(s.to.amplitude_m.abs());
-                let f_max = s.from.frequency_hz.abs().max(s.to.frequency_hz.abs());
-                let (mut a1, mut a2, mut th1, mut th2) = (0.0, 0.0, two_pi * f_max, 0.0);
-                if s.ramp_s > 0.0 {
-                    let t = s.ramp_s;
-                    let da = (s.to.amplitude_m - s.from.amplitude_m).abs();
-                    let df = (s.to.frequency_hz - s.from.frequency_hz).abs();
-                    let dp = (s.to.phase_rad - s.from.phase_rad).abs();
-                    a1 = s1 * da / t;
-                    a2 = s2 * da / (t * t);
-                    th1 += s1 * dp / t;
-                    th2 = two_pi * s1 * df / t + s2 * dp / (t * t);
-                }
-                a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1)
-            })
-            .fold(0.0, f64::max)
+        self.segments.iter().map(|s| ramp_acceleration_bound_mps2(s.from, s.to, s.ramp_s)).fold(0.0, f64::max)
+    }
+
+    /// Ramps queued or running at `t_s` (segments that have not ended yet).
+    pub fn pending_ramps(&self, t_s: f64) -> usize {
+        self.segments.iter().filter(|s| s.ramp_s > 0.0 && s.end_s() > t_s).count()
     }
 
     /// Largest |z − z_rest| the drive reaches, now or after its queued ramps.
     pub fn max_excursion_m(&self) -> f64 {
         self.segments.iter().map(|s| s.from.amplitude_m.max(s.to.amplitude_m)).fold(0.0, f64::max)
     }
+}
+
+/// An upper bound of |z''| (m/s²) while a drive ramps from `from` to `to` over `ramp_s` and
+/// after (see [`PistonDrive::acceleration_bound_mps2`]). A zero-length ramp that changes the
+/// setting steps the piston: its bound is infinite.
+fn ramp_acceleration_bound_mps2(from: DriveSetting, to: DriveSetting, ramp_s: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
+    let a_max = from.amplitude_m.abs().max(to.amplitude_m.abs());
+    let f_max = from.frequency_hz.abs().max(to.frequency_hz.abs());
+    let da = (to.amplitude_m - from.amplitude_m).abs();
+    let df = (to.frequency_hz - from.frequency_hz).abs();
+    let dp = (to.phase_rad - from.phase_rad).abs();
+    let (mut a1, mut a2, mut th1, mut th2) = (0.0, 0.0, two_pi * f_max, 0.0);
+    if ramp_s > 0.0 {
+        a1 = s1 * da / ramp_s;
+        a2 = s2 * da / (ramp_s * ramp_s);
+        th1 += s1 * dp / ramp_s;
+        th2 = two_pi * s1 * df / ramp_s + s2 * dp / (ramp_s * ramp_s);
+    } else if from != to {
+        return f64::INFINITY;
+    }
+    a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1)
 }
 
 /// Where every wall is at one instant, and how fast it moves.

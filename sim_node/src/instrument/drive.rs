@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{CellMotion, DriveSetting, Engine};
+use crate::engine::{CellMotion, DriveSetting, Engine, PistonDrive};
 
 /// Which piston(s) a command addresses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -60,6 +60,10 @@ pub struct CommandAck {
     /// Simulated time at which it took effect (or was rejected) (s).
     pub effective_t_s: f64,
 }
+
+/// Most ramps that may be queued or running at once; a command beyond is rejected (a flood
+/// of ramped commands would otherwise queue without bound).
+pub const MAX_PENDING_RAMPS: usize = 16;
 
 /// Limits of the piston motors. The thesis gives the Falcon motor's range (f 1–60 Hz, A up to
 /// 2.5 mm, Ch.1 §1.5) and no SpaceGrains numbers; these defaults are the twin's assumptions:
@@ -141,13 +145,18 @@ pub fn validate(
         ));
     }
     let cfg = engine.config();
+    let pending = engine.walls().bottom.pending_ramps(engine.time_s());
+    if pending >= MAX_PENDING_RAMPS {
+        return Err(format!(
+            "{pending} ramps are already queued (the last ends at t = {:.3} s): wait for them",
+            engine.walls().bottom.settled_at_s()
+        ));
+    }
     if cfg.cell.motion == CellMotion::WholeBox && cmd.piston != PistonSel::Both {
         return Err("the whole-box cell moves as one: address piston 'both'".into());
     }
     let walls = engine.walls();
-    let t = engine.time_s();
     // A command queues behind a running ramp: it starts from the drive's final target.
-    let _ = t;
     let now_b = walls.bottom.target();
     let now_t = walls.top.target();
     let new = |cur: DriveSetting, addressed: bool| DriveSetting {
@@ -166,6 +175,27 @@ pub fn validate(
                  A(2πf)² = {peak:.1} m/s², beyond the motor envelope ({} m/s²)",
                 cmd.frequency_hz, s.amplitude_m, envelope.max_acceleration_mps2
             ));
+        }
+    }
+    // The ramp itself must stay inside the envelope: a short ramp (or none) that changes the
+    // setting would jerk, or step, the piston.
+    let t = engine.time_s();
+    for (name, drive, to) in [("bottom", &walls.bottom, tb), ("top", &walls.top, tt)] {
+        let peak = ramp_peak_acceleration_mps2(drive, t, to, cmd.ramp_s);
+        if peak > envelope.max_acceleration_mps2 {
+            return Err(if peak.is_finite() {
+                format!(
+                    "ramp_s = {}: ramping the {name} piston this fast needs {peak:.1} m/s², beyond \
+                     the motor envelope ({} m/s²): ramp more slowly",
+                    cmd.ramp_s, envelope.max_acceleration_mps2
+                )
+            } else {
+                format!(
+                    "ramp_s = {}: the {name} piston's setting would change without a ramp, a step \
+                     of the piston: give ramp_s > 0",
+                    cmd.ramp_s
+                )
+            });
         }
     }
     if cfg.cell.motion == CellMotion::OpposedPistons {
@@ -202,6 +232,21 @@ pub fn validate(
         }
     }
     Ok((tb, tt))
+}
+
+/// Largest |z''| of `drive` over the ramp to `to` that a command at `t_s` would start
+/// (sampled at 2049 points of the ramp; the steady part after it is checked separately).
+/// Infinite for a zero-length ramp that changes the setting: a step of the piston.
+fn ramp_peak_acceleration_mps2(drive: &PistonDrive, t_s: f64, to: DriveSetting, ramp_s: f64) -> f64 {
+    if ramp_s <= 0.0 {
+        return if drive.target() == to { 0.0 } else { f64::INFINITY };
+    }
+    let mut d = drive.clone();
+    let start = d.retarget(t_s, to, ramp_s);
+    const SAMPLES: u32 = 2048;
+    (0..=SAMPLES)
+        .map(|k| d.kinematics(start + ramp_s * f64::from(k) / f64::from(SAMPLES)).a_mps2.abs())
+        .fold(0.0, f64::max)
 }
 
 /// Validates and applies a command at the engine's current time (or, behind a running ramp,
@@ -346,6 +391,35 @@ mod tests {
         // 5 mm at 45 Hz: Aω² = 0.005·(2π·45)² = 399.7 m/s² is inside; 5 mm at 46 Hz (417.7) is not.
         assert_rejected(&mut e, &env, cmd(both, 0.005, 46.0, None, 1.0), "amplitude_m");
         assert!(validate(&cmd(both, 0.005, 45.0, None, 1.0), &e, &env).is_ok());
+        Ok(())
+    }
+
+    #[test]
+    fn steps_and_too_fast_ramps_are_rejected_and_queues_are_bounded() -> TestResult {
+        // Set S runs at A = 5 mm, f = 10 Hz. Without a ramp, a new amplitude is a step of the
+        // piston (up to 1 mm here): rejected. The same setting again with ramp 0 changes nothing
+        // and is accepted.
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let both = PistonSel::Both;
+        assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 0.0), "ramp_s");
+        assert_rejected(&mut e, &env, cmd(both, 0.005, 12.0, None, 0.0), "ramp_s");
+        assert!(validate(&cmd(both, 0.005, 10.0, None, 0.0), &e, &env).is_ok());
+        // 5 → 10 mm in 2 ms: z'' = A'' sin Θ + 2A'Θ' cos Θ + …, with |A'| up to 15/8·ΔA/T =
+        // 4.7 m/s and |A''| up to 10/√3·ΔA/T² = 7.2e3 m/s²; Θ moves by only 0.13 rad, so one of
+        // the two terms dominates somewhere on the ramp and the peak exceeds ≈ 550 m/s² > 400
+        // whatever the phase: rejected with the peak. Over 0.5 s it is gentle.
+        assert_rejected(&mut e, &env, cmd(both, 0.010, 10.0, None, 0.002), "ramp_s");
+        let ack = apply(&cmd(both, 0.010, 10.0, None, 0.002), &mut e, &env);
+        assert!(ack.reason.contains("m/s²") && ack.reason.contains("ramp more slowly"), "{ack:?}");
+        assert!(validate(&cmd(both, 0.010, 10.0, None, 0.5), &e, &env).is_ok());
+        // Ramps queue behind each other, at most MAX_PENDING_RAMPS of them.
+        for k in 0..MAX_PENDING_RAMPS {
+            let a = if k % 2 == 0 { 0.004 } else { 0.005 };
+            let ack = apply(&cmd(both, a, 10.0, None, 0.1), &mut e, &env);
+            assert!(ack.accepted, "ramp {k}: {ack:?}");
+        }
+        assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 0.1), "queued");
         Ok(())
     }
 

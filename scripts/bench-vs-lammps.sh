@@ -19,7 +19,7 @@ both engines, one after the other on this machine, and prints one table:
 
 Steps:
   1. installs the Debian package `lammps` if `lmp` is missing (apt-get, needs root or sudo);
-  2. cargo run --release -p sim_node --bin bench -- --n N,.. --threads P,.. --steps S
+  2. cargo run --release -p sim_node --no-default-features --bin bench -- --n N,.. --threads P,.. --steps S
        --export-lammps OUT/export      (warm-up of 1 s, cached by the bench; timed S steps;
        writes state_N<N>.data and params_N<N>.json per N);
   3. per N and per core count P: scripts/lammps/make_input.py turns the params into a LAMMPS
@@ -135,11 +135,11 @@ declare -A sim_pps=()
 if [[ $synthetic == 0 ]]; then
   command -v cargo >/dev/null || die "cargo not found"
   clear_export
-  note "building sim_node bench (cargo build --release -p sim_node --bin bench)"
-  (cd "$repo" && cargo build --release -q -p sim_node --bin bench) || die "cargo build of sim_node bench failed"
+  note "building sim_node bench (cargo build --release -p sim_node --no-default-features --bin bench: the engine alone, no transports)"
+  (cd "$repo" && cargo build --release -q -p sim_node --no-default-features --bin bench) || die "cargo build of sim_node bench failed"
   check_idle "the sim_node bench"
   note "running sim_node bench (warm-up is cached by the bench; then --steps $steps timed)"
-  if ! (cd "$repo" && cargo run --release -q -p sim_node --bin bench -- \
+  if ! (cd "$repo" && cargo run --release -q -p sim_node --no-default-features --bin bench -- \
           --n "$ns" --threads "$threads" --steps "$steps" --export-lammps "$export_dir" ${bench_args[@]+"${bench_args[@]}"}) \
           >"$out/sim_node.txt"; then
     die "sim_node bench failed (stdout in $out/sim_node.txt)"

@@ -1,0 +1,834 @@
+//! Replay of MCAP recordings (the twin's own, or any that follows the rosbag2 convention).
+//!
+//! [`read_mcap`] walks a recording in file order and hands each schema-linked channel,
+//! metadata record and message to a callback, without decoding payloads: unknown types pass
+//! through as raw bytes. A damaged file (truncated by a crash, a corrupt chunk) is read up to
+//! the last record that could be read, and the [`ReadReport`] says where it stopped; a file
+//! that is empty or not MCAP at all is an error ([`ReplayError`]), never a panic.
+//!
+//! [`replay`] drives any number of [`ReplaySink`]s from a recording: with the recorded timing
+//! at a rate factor (or as fast as possible), from a start offset, within a window, for chosen
+//! topics, looping if asked. The sinks are:
+//!
+//! - [`BusSink`]: publishes onto the bus through every [`Transport`] it holds (DDS, Zenoh),
+//!   `/clock` from the recording (synthesised from the message times when it has none);
+//! - [`McapCopySink`]: writes a new MCAP file with the same header profile, schemas, channel
+//!   metadata, metadata records and messages byte for byte (sequence and times kept);
+//! - the Rerun logger (`crate::rerun_sink`, feature `rerun`).
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use mcap::records::{MessageHeader, Metadata, Record};
+use msgs::catalogue::{Catalogue, TopicKey};
+
+use crate::bus::{BusError, Transport};
+
+/// Everything that can go wrong while replaying.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReplayError {
+    /// The recording could not be opened or read.
+    #[error("cannot read {}", path.display())]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The file is empty.
+    #[error("{}: empty file (0 bytes), not an MCAP recording", path.display())]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file does not start with the MCAP magic bytes.
+    #[error("{}: not an MCAP file (starts with {first_bytes}, expected 89 4d 43 41 50 30 0d 0a)", path.display())]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// Its first bytes, in hex.
+        first_bytes: String,
+    },
+    /// An option is out of range.
+    #[error("invalid {what} {value}: {reason}")]
+    Invalid {
+        /// Which option.
+        what: &'static str,
+        /// The value given.
+        value: String,
+        /// What is accepted.
+        reason: &'static str,
+    },
+    /// A transport refused a message.
+    #[error("replay onto the bus")]
+    Bus(#[from] BusError),
+    /// The output MCAP file could not be written.
+    #[error("writing {}: {message}", path.display())]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A sink failed (e.g. the Rerun logger).
+    #[error("{sink}: {message}")]
+    Sink {
+        /// Which sink.
+        sink: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// A channel of the recording, with its schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReplayChannel {
+    /// Channel id in the source file.
+    pub id: u16,
+    /// Topic name.
+    pub topic: String,
+    /// Schema (type) name, e.g. `sensor_msgs/msg/Imu`; empty when the channel has no schema.
+    pub schema_name: String,
+    /// Schema encoding, e.g. `ros2msg`; empty without a schema.
+    pub schema_encoding: String,
+    /// Schema data (for `ros2msg`, the concatenated definition text).
+    pub schema_data: Vec<u8>,
+    /// Message encoding, e.g. `cdr`.
+    pub message_encoding: String,
+    /// Channel metadata (rosbag2: `offered_qos_profiles`, `topic_type_hash`).
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// One message of the recording, borrowed from the reader.
+#[derive(Debug, Clone, Copy)]
+pub struct ReplayMessage<'a> {
+    /// Its channel.
+    pub channel: &'a ReplayChannel,
+    /// Sequence number as recorded.
+    pub sequence: u32,
+    /// Log time (ns; for the twin, simulated time).
+    pub log_time_ns: u64,
+    /// Publish time (ns).
+    pub publish_time_ns: u64,
+    /// Payload as recorded (for ROS 2: CDR with its 4-byte encapsulation header).
+    pub data: &'a [u8],
+}
+
+/// What [`read_mcap`] hands its callback, in file order.
+#[derive(Debug, Clone, Copy)]
+pub enum McapEvent<'a> {
+    /// The file header.
+    Header {
+        /// Profile, `ros2` for rosbag2 recordings.
+        profile: &'a str,
+        /// Writing library.
+        library: &'a str,
+    },
+    /// A channel (with its schema), before its first message.
+    Channel(&'a ReplayChannel),
+    /// A metadata record (the twin writes one named `spacegrains`).
+    Metadata {
+        /// Record name.
+        name: &'a str,
+        /// Key/value pairs.
+        values: &'a BTreeMap<String, String>,
+    },
+    /// A message.
+    Message(ReplayMessage<'a>),
+}
+
+/// Whether [`read_mcap`] should read on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Read on.
+    Continue,
+    /// Stop here (e.g. past the end of a window).
+    Stop,
+}
+
+/// Where reading stopped early because the file is damaged.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Truncation {
+    /// Messages read before the damage.
+    pub after_messages: u64,
+    /// Log time of the last message read (ns), if any.
+    pub last_log_time_ns: Option<u64>,
+    /// What the MCAP reader reported.
+    pub reason: String,
+}
+
+impl std::fmt::Display for Truncation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.last_log_time_ns {
+            Some(t) => write!(
+                f,
+                "stopped after {} messages (last log time {:.6} s): {}",
+                self.after_messages,
+                t as f64 * 1e-9,
+                self.reason
+            ),
+            None => write!(f, "stopped before the first message: {}", self.reason),
+        }
+    }
+}
+
+/// What [`read_mcap`] read.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadReport {
+    /// Messages handed to the callback.
+    pub messages: u64,
+    /// Channels seen.
+    pub channels: usize,
+    /// Messages skipped because their channel was never defined.
+    pub unknown_channel_messages: u64,
+    /// Earliest and latest log time seen (ns).
+    pub log_time_range_ns: Option<(u64, u64)>,
+    /// Set when the file is damaged: how far it could be read.
+    pub truncated: Option<Truncation>,
+    /// Whether the callback stopped the reading ([`Flow::Stop`]).
+    pub stopped_by_caller: bool,
+}
+
+/// Reads a whole recording into memory, checking that it is one.
+///
+/// # Errors
+/// [`ReplayError::Open`], [`ReplayError::Empty`], [`ReplayError::NotMcap`].
+pub fn load(path: &Path) -> Result<Vec<u8>, ReplayError> {
+    let bytes = std::fs::read(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
+    check_magic(path, &bytes)?;
+    Ok(bytes)
+}
+
+fn check_magic(path: &Path, bytes: &[u8]) -> Result<(), ReplayError> {
+    if bytes.is_empty() {
+        return Err(ReplayError::Empty { path: path.to_path_buf() });
+    }
+    if !bytes.starts_with(mcap::MAGIC) {
+        let shown: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        return Err(ReplayError::NotMcap { path: path.to_path_buf(), first_bytes: shown.join(" ") });
+    }
+    Ok(())
+}
+
+/// Walks the recording `bytes` (the whole file) in file order, calling `on_event` for the
+/// header, each channel (once, before its first message), each metadata record and each
+/// message. Summary records are not re-read. Errors of the callback are returned as they are;
+/// damage to the file ends the walk with [`ReadReport::truncated`] set.
+///
+/// # Errors
+/// [`ReplayError::Empty`] or [`ReplayError::NotMcap`] for `bytes` that are no MCAP file (the
+/// `path` is only for the message), or the callback's error.
+pub fn read_mcap(
+    path: &Path,
+    bytes: &[u8],
+    mut on_event: impl FnMut(McapEvent<'_>) -> Result<Flow, ReplayError>,
+) -> Result<ReadReport, ReplayError> {
+    check_magic(path, bytes)?;
+    let mut report = ReadReport::default();
+    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+    let mut channels: HashMap<u16, Arc<ReplayChannel>> = HashMap::new();
+    let reader = match mcap::read::ChunkFlattener::new(bytes) {
+        Ok(r) => r,
+        Err(e) => {
+            report.truncated = Some(Truncation { after_messages: 0, last_log_time_ns: None, reason: e.to_string() });
+            return Ok(report);
+        }
+    };
+    let mut last_log_time = None;
+    for record in reader {
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => {
+                report.truncated = Some(Truncation {
+                    after_messages: report.messages,
+                    last_log_time_ns: last_log_time,
+                    reason: e.to_string(),
+                });
+                break;
+            }
+        };
+        let flow = match record {
+            Record::Header(h) => on_event(McapEvent::Header { profile: &h.profile, library: &h.library })?,
+            Record::Schema { header, data } => {
+                schemas.entry(header.id).or_insert((header.name, header.encoding, data.into_owned()));
+                Flow::Continue
+            }
+            Record::Channel(c) => {
+                if channels.contains_key(&c.id) {
+                    continue;
+                }
+                let (schema_name, schema_encoding, schema_data) =
+                    schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let channel = Arc::new(ReplayChannel {
+                    id: c.id,
+                    topic: c.topic,
+                    schema_name,
+                    schema_encoding,
+                    schema_data,
+                    message_encoding: c.message_encoding,
+                    metadata: c.metadata,
+                });
+                channels.insert(c.id, channel.clone());
+                report.channels = channels.len();
+                on_event(McapEvent::Channel(&channel))?
+            }
+            Record::Metadata(m) => on_event(McapEvent::Metadata { name: &m.name, values: &m.metadata })?,
+            Record::Message { header, data } => {
+                let Some(channel) = channels.get(&header.channel_id) else {
+                    report.unknown_channel_messages += 1;
+                    continue;
+                };
+                report.messages += 1;
+                last_log_time = Some(header.log_time);
+                report.log_time_range_ns = Some(match report.log_time_range_ns {
+                    None => (header.log_time, header.log_time),
+                    Some((a, b)) => (a.min(header.log_time), b.max(header.log_time)),
+                });
+                on_event(McapEvent::Message(ReplayMessage {
+                    channel,
+                    sequence: header.sequence,
+                    log_time_ns: header.log_time,
+                    publish_time_ns: header.publish_time,
+                    data: &data,
+                }))?
+            }
+            // Past the data section the summary repeats what was read.
+            Record::DataEnd(_) => break,
+            _ => Flow::Continue,
+        };
+        if flow == Flow::Stop {
+            report.stopped_by_caller = true;
+            break;
+        }
+    }
+    Ok(report)
+}
+
+/// Receives what a replay reads. Every method but [`ReplaySink::message`] has a default that
+/// ignores its input.
+pub trait ReplaySink {
+    /// Short name for messages, e.g. `"bus"`, `"mcap"`, `"rerun"`.
+    fn name(&self) -> &'static str;
+    /// The source file's header (first pass only).
+    fn header(&mut self, _profile: &str, _library: &str) -> Result<(), ReplayError> {
+        Ok(())
+    }
+    /// A channel that passes the topic filter (first pass only).
+    fn channel(&mut self, _channel: &ReplayChannel) -> Result<(), ReplayError> {
+        Ok(())
+    }
+    /// A metadata record (first pass only).
+    fn metadata(&mut self, _name: &str, _values: &BTreeMap<String, String>) -> Result<(), ReplayError> {
+        Ok(())
+    }
+    /// A message in the window, at its time. `loop_offset_ns` is added to the times of the
+    /// second and later passes of a looping replay (0 on the first).
+    fn message(&mut self, msg: &ReplayMessage<'_>, loop_offset_ns: u64) -> Result<(), ReplayError>;
+    /// The replay is over.
+    fn finish(&mut self) -> Result<(), ReplayError> {
+        Ok(())
+    }
+}
+
+/// Which topics a replay keeps.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TopicFilter {
+    /// Patterns: an exact topic name, or a prefix ending in `*` (`/spacegrains/piston/*`).
+    /// Empty keeps every topic.
+    pub include: Vec<String>,
+    /// Patterns of topics to drop (applied after `include`).
+    pub exclude: Vec<String>,
+}
+
+impl TopicFilter {
+    /// Whether `topic` passes.
+    pub fn keeps(&self, topic: &str) -> bool {
+        let matches = |p: &String| match p.strip_suffix('*') {
+            Some(prefix) => topic.starts_with(prefix),
+            None => topic == p,
+        };
+        (self.include.is_empty() || self.include.iter().any(matches)) && !self.exclude.iter().any(matches)
+    }
+}
+
+/// How to replay.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// Rate factor against the recorded timing (0.1 … 10; 1 is real time); `None` replays as
+    /// fast as possible.
+    pub rate: Option<f64>,
+    /// Start of the window (s after the first message's log time).
+    pub start_s: f64,
+    /// End of the window (s after the first message's log time), exclusive; `None`: to the end.
+    pub end_s: Option<f64>,
+    /// Topics to replay.
+    pub topics: TopicFilter,
+    /// Passes over the window: 1 plays it once, 0 loops until [`ReplayOptions::stop`] is set.
+    pub passes: u32,
+    /// Set from another thread (Ctrl-C) to stop a replay between messages.
+    pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        Self { rate: Some(1.0), start_s: 0.0, end_s: None, topics: TopicFilter::default(), passes: 1, stop: None }
+    }
+}
+
+impl ReplayOptions {
+    /// Checks the options' ranges.
+    ///
+    /// # Errors
+    /// [`ReplayError::Invalid`] naming the option.
+    pub fn validate(&self) -> Result<(), ReplayError> {
+        if let Some(r) = self.rate {
+            if !(0.1..=10.0).contains(&r) {
+                return Err(ReplayError::Invalid {
+                    what: "rate",
+                    value: r.to_string(),
+                    reason: "a factor from 0.1 to 10 (or as fast as possible)",
+                });
+            }
+        }
+        if !self.start_s.is_finite() || self.start_s < 0.0 {
+            return Err(ReplayError::Invalid {
+                what: "start offset (s)",
+                value: self.start_s.to_string(),
+                reason: "a finite number of seconds >= 0",
+            });
+        }
+        if let Some(end) = self.end_s {
+            if !end.is_finite() || end <= self.start_s {
+                return Err(ReplayError::Invalid {
+                    what: "end of window (s)",
+                    value: end.to_string(),
+                    reason: "a finite number of seconds after the start offset",
+                });
+            }
+        }
+        if self.passes == 0 && self.stop.is_none() {
+            return Err(ReplayError::Invalid {
+                what: "passes",
+                value: "0 (loop forever)".into(),
+                reason: "looping forever needs a stop flag",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How late each message was handed to the sinks, against its scheduled wall time.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Lateness {
+    /// Median (s).
+    pub median_s: f64,
+    /// 99th percentile (s).
+    pub p99_s: f64,
+    /// Largest (s).
+    pub max_s: f64,
+}
+
+impl Lateness {
+    /// Median, 99th percentile and maximum of `samples_s` (sorted in place); zeros when empty.
+    pub fn of(samples_s: &mut [f64]) -> Self {
+        if samples_s.is_empty() {
+            return Self::default();
+        }
+        samples_s.sort_by(f64::total_cmp);
+        let at = |q: f64| samples_s[((samples_s.len() - 1) as f64 * q).round() as usize];
+        Self { median_s: at(0.5), p99_s: at(0.99), max_s: samples_s[samples_s.len() - 1] }
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReplayReport {
+    /// Messages handed to the sinks (all passes).
+    pub messages: u64,
+    /// Messages per topic (all passes).
+    pub per_topic: BTreeMap<String, u64>,
+    /// Passes completed (a stopped loop counts the pass it was in).
+    pub passes: u32,
+    /// The window replayed, in log time (ns): `[start, end)`.
+    pub window_ns: (u64, u64),
+    /// Set when the file is damaged: where it stopped.
+    pub truncated: Option<Truncation>,
+    /// Lateness of the messages against their schedule (paced replays only).
+    pub lateness: Option<Lateness>,
+    /// Wall time the first pass's schedule started from (paced replays).
+    pub schedule_start: Option<Instant>,
+}
+
+/// How long before its time a message stops sleeping and spins (the scheduler's usual wake-up
+/// delay on Linux is well under this).
+const SPIN_BEFORE: Duration = Duration::from_micros(300);
+
+fn wait_until(target: Instant) {
+    loop {
+        let now = Instant::now();
+        if now >= target {
+            return;
+        }
+        let left = target - now;
+        if left > SPIN_BEFORE {
+            std::thread::sleep(left - SPIN_BEFORE);
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// Replays the recording `bytes` (read from `path`) into `sinks` (see the module docs).
+///
+/// Message times are taken from the log times; the window starts at the earliest log time
+/// plus `start_s`. At rate `r`, a message of log time `t` is handed over at
+/// `wall_start + (t − window_start) / r`, or at once if that has passed (messages recorded
+/// out of order go out as soon as they are read).
+///
+/// # Errors
+/// As [`ReplayOptions::validate`], [`read_mcap`] or a sink's error.
+pub fn replay(
+    path: &Path,
+    bytes: &[u8],
+    options: &ReplayOptions,
+    sinks: &mut [&mut dyn ReplaySink],
+) -> Result<ReplayReport, ReplayError> {
+    options.validate()?;
+    // First pass, without decoding: the recording's time range.
+    let scan = read_mcap(path, bytes, |_| Ok(Flow::Continue))?;
+    let mut report = ReplayReport { truncated: scan.truncated.clone(), ..ReplayReport::default() };
+    let Some((first_ns, last_ns)) = scan.log_time_range_ns else {
+        // Nothing to replay; still pass the channels and metadata on (an empty copy stays valid).
+        read_mcap(path, bytes, |ev| forward_meta(ev, &options.topics, sinks))?;
+        for sink in sinks.iter_mut() {
+            sink.finish()?;
+        }
+        return Ok(report);
+    };
+    let start_ns = first_ns.saturating_add((options.start_s * 1e9).round() as u64);
+    let end_ns = match options.end_s {
+        Some(e) => first_ns.saturating_add((e * 1e9).round() as u64),
+        None => last_ns.saturating_add(1),
+    };
+    report.window_ns = (start_ns, end_ns);
+    let span_ns = end_ns.saturating_sub(start_ns);
+    let mut lateness_s: Vec<f64> = Vec::new();
+    let mut pass = 0u32;
+    let stopped = || options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
+    'passes: loop {
+        let loop_offset_ns = span_ns.saturating_mul(u64::from(pass));
+        let wall_start = Instant::now();
+        if pass == 0 {
+            report.schedule_start = Some(wall_start);
+        }
+        let first_pass = pass == 0;
+        let mut stop_now = false;
+        read_mcap(path, bytes, |ev| {
+            if first_pass {
+                forward_meta(ev, &options.topics, sinks)?;
+            }
+            let McapEvent::Message(msg) = ev else { return Ok(Flow::Continue) };
+            if stopped() {
+                stop_now = true;
+                return Ok(Flow::Stop);
+            }
+            if msg.log_time_ns < start_ns || msg.log_time_ns >= end_ns || !options.topics.keeps(&msg.channel.topic) {
+                return Ok(Flow::Continue);
+            }
+            let target = options.rate.map(|rate| {
+                let dt_s = (msg.log_time_ns - start_ns) as f64 * 1e-9 / rate;
+                wall_start + Duration::from_secs_f64(dt_s)
+            });
+            if let Some(target) = target {
+                wait_until(target);
+            }
+            for sink in sinks.iter_mut() {
+                sink.message(&msg, loop_offset_ns)?;
+            }
+            if let Some(target) = target {
+                lateness_s.push(Instant::now().saturating_duration_since(target).as_secs_f64());
+            }
+            report.messages += 1;
+            *report.per_topic.entry(msg.channel.topic.clone()).or_insert(0) += 1;
+            Ok(Flow::Continue)
+        })?;
+        pass += 1;
+        report.passes = pass;
+        if stop_now || stopped() || (options.passes != 0 && pass >= options.passes) {
+            break 'passes;
+        }
+        // Wait for the end of the window before the next pass starts over.
+        if let Some(rate) = options.rate {
+            wait_until(wall_start + Duration::from_secs_f64(span_ns as f64 * 1e-9 / rate));
+        }
+    }
+    for sink in sinks.iter_mut() {
+        sink.finish()?;
+    }
+    if options.rate.is_some() {
+        report.lateness = Some(Lateness::of(&mut lateness_s));
+    }
+    Ok(report)
+}
+
+fn forward_meta(
+    ev: McapEvent<'_>,
+    topics: &TopicFilter,
+    sinks: &mut [&mut dyn ReplaySink],
+) -> Result<Flow, ReplayError> {
+    for sink in sinks.iter_mut() {
+        match ev {
+            McapEvent::Header { profile, library } => sink.header(profile, library)?,
+            McapEvent::Channel(c) if topics.keeps(&c.topic) => sink.channel(c)?,
+            McapEvent::Metadata { name, values } => sink.metadata(name, values)?,
+            _ => {}
+        }
+    }
+    Ok(Flow::Continue)
+}
+
+/// Publishes a replay onto the bus through every transport it holds.
+///
+/// Only topics of the catalogue can go onto the bus (a transport needs the topic's type hash
+/// and QoS); the others are counted in [`BusSink::not_on_bus`]. `/clock` is replayed from the
+/// recording; a recording without `/clock` gets one synthesised from the message times, at
+/// most every [`BusSink::clock_period_ns`].
+pub struct BusSink {
+    transports: Vec<Box<dyn Transport>>,
+    catalogue: Catalogue,
+    /// Messages of topics outside the catalogue, per topic.
+    pub not_on_bus: BTreeMap<String, u64>,
+    /// Period of the synthesised `/clock` (ns), when the recording has none (default 1 ms).
+    pub clock_period_ns: u64,
+    recording_has_clock: bool,
+    last_clock_ns: Option<u64>,
+}
+
+impl BusSink {
+    /// A sink over `transports`, for the topics of `catalogue`.
+    pub fn new(transports: Vec<Box<dyn Transport>>, catalogue: Catalogue) -> Self {
+        Self {
+            transports,
+            catalogue,
+            not_on_bus: BTreeMap::new(),
+            clock_period_ns: 1_000_000,
+            recording_has_clock: false,
+            last_clock_ns: None,
+        }
+    }
+
+    /// The transports (e.g. to read their stats or shut them down).
+    pub fn into_transports(self) -> Vec<Box<dyn Transport>> {
+        self.transports
+    }
+
+    fn publish(&mut self, key_topic: &str, stamp_ns: i64, cdr: &[u8]) -> Result<bool, ReplayError> {
+        let Some(spec) = self.catalogue.find(key_topic) else { return Ok(false) };
+        for t in self.transports.iter_mut() {
+            t.publish(spec, stamp_ns, cdr)?;
+        }
+        Ok(true)
+    }
+}
+
+impl ReplaySink for BusSink {
+    fn name(&self) -> &'static str {
+        "bus"
+    }
+
+    fn channel(&mut self, channel: &ReplayChannel) -> Result<(), ReplayError> {
+        if self.catalogue.get(TopicKey::Clock).is_some_and(|c| c.name == channel.topic) {
+            self.recording_has_clock = true;
+        }
+        Ok(())
+    }
+
+    fn message(&mut self, msg: &ReplayMessage<'_>, loop_offset_ns: u64) -> Result<(), ReplayError> {
+        let t_ns = msg.log_time_ns.saturating_add(loop_offset_ns);
+        if !self.recording_has_clock && self.last_clock_ns.is_none_or(|c| t_ns >= c + self.clock_period_ns) {
+            let clock = msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t_ns as i64) };
+            let cdr = msgs::encode_cdr(&clock)
+                .map_err(|e| ReplayError::Sink { sink: "bus", message: format!("/clock: {e}") })?;
+            let clock_topic = self.catalogue.get(TopicKey::Clock).map(|c| c.name.clone()).unwrap_or_default();
+            self.publish(&clock_topic, t_ns as i64, &cdr)?;
+            self.last_clock_ns = Some(t_ns);
+        }
+        let stamp_ns = msg.publish_time_ns.saturating_add(loop_offset_ns) as i64;
+        if !self.publish(&msg.channel.topic, stamp_ns, msg.data)? {
+            *self.not_on_bus.entry(msg.channel.topic.clone()).or_insert(0) += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Writes the replayed window into a new MCAP file: same header profile, schemas, channel
+/// metadata and metadata records; messages byte for byte with their sequence numbers and
+/// times. Written as the twin writes (zstd chunks, full summary).
+pub struct McapCopySink {
+    path: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    chunk_size_bytes: u64,
+    /// Source channel id → output channel id.
+    channels: HashMap<u16, u16>,
+    /// Messages written.
+    pub messages: u64,
+}
+
+impl McapCopySink {
+    /// Creates the output at `path` (the file is written when the header is read).
+    pub fn new(path: &Path) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            writer: None,
+            chunk_size_bytes: mcap::WriteOptions::DEFAULT_CHUNK_SIZE,
+            channels: HashMap::new(),
+            messages: 0,
+        }
+    }
+
+    fn err(&self, e: impl std::fmt::Display) -> ReplayError {
+        ReplayError::Write { path: self.path.clone(), message: e.to_string() }
+    }
+
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, ReplayError> {
+        if self.writer.is_none() {
+            self.header("", "")?;
+        }
+        let path = self.path.clone();
+        self.writer
+            .as_mut()
+            .ok_or(ReplayError::Write { path, message: "the output was already finished".into() })
+    }
+}
+
+impl ReplaySink for McapCopySink {
+    fn name(&self) -> &'static str {
+        "mcap"
+    }
+
+    fn header(&mut self, profile: &str, _library: &str) -> Result<(), ReplayError> {
+        if self.writer.is_some() {
+            return Ok(());
+        }
+        let file = File::create(&self.path).map_err(|e| self.err(e))?;
+        let options = mcap::WriteOptions::new()
+            .profile(profile)
+            .library(format!("spacegrains-bridge/{} replay; {}", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(self.chunk_size_bytes))
+            .use_chunks(true);
+        let writer =
+            mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| self.err(e))?;
+        self.writer = Some(writer);
+        Ok(())
+    }
+
+    fn channel(&mut self, channel: &ReplayChannel) -> Result<(), ReplayError> {
+        let w = self.writer()?;
+        let schema_id = if channel.schema_name.is_empty() {
+            Ok(0)
+        } else {
+            w.add_schema(&channel.schema_name, &channel.schema_encoding, &channel.schema_data)
+        };
+        let id = schema_id
+            .and_then(|s| w.add_channel(s, &channel.topic, &channel.message_encoding, &channel.metadata))
+            .map_err(|e| self.err(e))?;
+        self.channels.insert(channel.id, id);
+        Ok(())
+    }
+
+    fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<(), ReplayError> {
+        let record = Metadata { name: name.to_owned(), metadata: values.clone() };
+        let r = self.writer()?.write_metadata(&record);
+        r.map_err(|e| self.err(e))
+    }
+
+    fn message(&mut self, msg: &ReplayMessage<'_>, loop_offset_ns: u64) -> Result<(), ReplayError> {
+        let Some(&channel_id) = self.channels.get(&msg.channel.id) else {
+            return Err(self.err(format!("channel {} of {} was not declared", msg.channel.id, msg.channel.topic)));
+        };
+        let header = MessageHeader {
+            channel_id,
+            sequence: msg.sequence,
+            log_time: msg.log_time_ns.saturating_add(loop_offset_ns),
+            publish_time: msg.publish_time_ns.saturating_add(loop_offset_ns),
+        };
+        let r = self.writer()?.write_to_known_channel(&header, msg.data);
+        r.map_err(|e| self.err(e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), ReplayError> {
+        if self.writer.is_none() {
+            // No header was read (empty replay): still leave a valid, empty file.
+            self.header("ros2", "")?;
+        }
+        if let Some(mut w) = self.writer.take() {
+            w.finish().map_err(|e| self.err(e))?;
+            let file = w.into_inner().into_inner().map_err(|e| self.err(e.error()))?;
+            file.sync_all().map_err(|e| self.err(e))?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn topic_filter() {
+        let all = TopicFilter::default();
+        assert!(all.keeps("/x"));
+        let f = TopicFilter { include: vec!["/spacegrains/piston/*".into(), "/clock".into()], exclude: vec![] };
+        assert!(f.keeps("/clock"));
+        assert!(f.keeps("/spacegrains/piston/top/state"));
+        assert!(!f.keeps("/clocks"));
+        assert!(!f.keeps("/spacegrains/science"));
+        let g = TopicFilter { include: vec![], exclude: vec!["/spacegrains/camera/*".into()] };
+        assert!(!g.keeps("/spacegrains/camera/a/image_raw"));
+        assert!(g.keeps("/spacegrains/science"));
+    }
+
+    #[test]
+    fn lateness_quantiles() {
+        let mut v: Vec<f64> = (0..=100).map(f64::from).collect();
+        let l = Lateness::of(&mut v);
+        assert_eq!((l.median_s, l.p99_s, l.max_s), (50.0, 99.0, 100.0));
+        assert_eq!(Lateness::of(&mut []), Lateness::default());
+    }
+
+    #[test]
+    fn options_are_checked() {
+        let ok = ReplayOptions::default();
+        assert!(ok.validate().is_ok());
+        for bad in [
+            ReplayOptions { rate: Some(11.0), ..ok.clone() },
+            ReplayOptions { rate: Some(0.05), ..ok.clone() },
+            ReplayOptions { start_s: -1.0, ..ok.clone() },
+            ReplayOptions { end_s: Some(0.0), ..ok.clone() },
+            ReplayOptions { passes: 0, ..ok.clone() },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn not_mcap_and_empty() {
+        let p = Path::new("x.mcap");
+        assert!(matches!(read_mcap(p, b"", |_| Ok(Flow::Continue)), Err(ReplayError::Empty { .. })));
+        let e = read_mcap(p, b"hello world, no mcap", |_| Ok(Flow::Continue)).unwrap_err();
+        assert!(e.to_string().contains("68 65 6c 6c 6f"), "{e}");
+        // Magic only: readable, nothing in it, and it says where it stopped.
+        let r = read_mcap(p, mcap::MAGIC, |_| Ok(Flow::Continue)).unwrap();
+        assert_eq!(r.messages, 0);
+        assert!(r.truncated.is_some(), "{r:?}");
+    }
+}

@@ -232,15 +232,9 @@ pub fn read_mcap(
     let mut report = ReadReport::default();
     let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
     let mut channels: HashMap<u16, Arc<ReplayChannel>> = HashMap::new();
-    let reader = match mcap::read::ChunkFlattener::new(bytes) {
-        Ok(r) => r,
-        Err(e) => {
-            report.truncated = Some(Truncation { after_messages: 0, last_log_time_ns: None, reason: e.to_string() });
-            return Ok(report);
-        }
-    };
+    let mut reader = Records::new(bytes);
     let mut last_log_time = None;
-    for record in reader {
+    while let Some(record) = reader.next_record() {
         let record = match record {
             Ok(r) => r,
             Err(e) => {
@@ -307,6 +301,56 @@ pub fn read_mcap(
         }
     }
     Ok(report)
+}
+
+/// Largest record or (decompressed) chunk the reader accepts: a corrupt length field must
+/// not make it allocate without bound.
+pub const RECORD_LENGTH_LIMIT_BYTES: usize = 512 * 1024 * 1024;
+
+/// The records of a file, chunks unpacked, each chunk's CRC checked before any of its records
+/// is used (so a corrupt chunk stops the reading instead of yielding garbage).
+struct Records<'a> {
+    rest: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+    done: bool,
+}
+
+impl<'a> Records<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT_BYTES);
+        Self { rest: bytes, reader: mcap::sans_io::LinearReader::new_with_options(options), done: false }
+    }
+
+    fn next_record(&mut self) -> Option<Result<Record<'static>, mcap::McapError>> {
+        if self.done {
+            return None;
+        }
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.rest.len());
+                    self.reader.insert(len).copy_from_slice(&self.rest[..len]);
+                    self.reader.notify_read(len);
+                    self.rest = &self.rest[len..];
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    let parsed = mcap::parse_record(opcode, data).map(Record::into_owned);
+                    if parsed.is_err() {
+                        self.done = true;
+                    }
+                    return Some(parsed);
+                }
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+        self.done = true;
+        None
+    }
 }
 
 /// Receives what a replay reads. Every method but [`ReplaySink::message`] has a default that

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`record`] | in-process MCAP recorder in the rosbag2 convention (ICD, "Recordings (MCAP)") |
 //! | [`bus`] | the contract between the twin and a network transport (DDS, Zenoh) |
+//! | `rerun_sink` (feature `rerun`) | logs the same messages to a Rerun viewer or `.rrd` file |
 //! | [`replay`] | reads MCAP recordings (damaged ones too) and replays them onto the bus, into a new MCAP file or into Rerun |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
@@ -15,6 +16,8 @@ pub mod bus;
 pub mod error;
 pub mod record;
 pub mod replay;
+#[cfg(feature = "rerun")]
+pub mod rerun_sink;
 
 pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
 pub use error::RecordError;

@@ -120,6 +120,8 @@ impl Camera {
 pub enum TopicKey {
     /// `/clock`
     Clock,
+    /// `<ns>/cell/grains`
+    CellGrains,
     /// `<ns>/piston/<p>/accel`
     PistonAccel(Piston),
     /// `<ns>/piston/<p>/accel/samples`
@@ -311,6 +313,15 @@ impl Catalogue {
             QosProfile::reliable(1),
             Published,
             "simulated time, every 1 ms of sim time; the only /clock source",
+        );
+        add(
+            TopicKey::CellGrains,
+            format!("{prefix}/cell/grains"),
+            sensor_msgs::PointCloud2::ROS_NAME,
+            Periodic { hz: 100.0 },
+            QosProfile::reliable(5),
+            Published,
+            "every grain: float32 x, y, z (m, cell frame), radius (m), vz (m/s); frame cell",
         );
         for piston in Piston::ALL {
             let base = format!("{prefix}/piston/{}", piston.as_str());

@@ -45,6 +45,8 @@ const EMBEDDED: &[(&str, &str, &str, &str)] = &[
     ("sensor_msgs", "msg", "Imu", include_str!("../msg_defs/sensor_msgs/msg/Imu.msg")),
     ("sensor_msgs", "msg", "Image", include_str!("../msg_defs/sensor_msgs/msg/Image.msg")),
     ("sensor_msgs", "msg", "CameraInfo", include_str!("../msg_defs/sensor_msgs/msg/CameraInfo.msg")),
+    ("sensor_msgs", "msg", "PointField", include_str!("../msg_defs/sensor_msgs/msg/PointField.msg")),
+    ("sensor_msgs", "msg", "PointCloud2", include_str!("../msg_defs/sensor_msgs/msg/PointCloud2.msg")),
     (
         "sensor_msgs",
         "msg",

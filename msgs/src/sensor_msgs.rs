@@ -1,4 +1,4 @@
-//! `sensor_msgs`: IMU, images and camera calibration.
+//! `sensor_msgs`: IMU, images, camera calibration and point clouds.
 
 use serde::{Deserialize, Serialize};
 
@@ -91,3 +91,107 @@ crate::ros_message!(Imu, "sensor_msgs/msg/Imu");
 crate::ros_message!(Image, "sensor_msgs/msg/Image");
 crate::ros_message!(RegionOfInterest, "sensor_msgs/msg/RegionOfInterest");
 crate::ros_message!(CameraInfo, "sensor_msgs/msg/CameraInfo");
+crate::ros_message!(PointField, "sensor_msgs/msg/PointField");
+crate::ros_message!(PointCloud2, "sensor_msgs/msg/PointCloud2");
+
+/// `sensor_msgs/msg/PointField`: one field of a [`PointCloud2`] point.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PointField {
+    /// Field name, e.g. `x`.
+    pub name: String,
+    /// Offset from the start of the point \[bytes\].
+    pub offset: u32,
+    /// Datatype: one of the `PointField::INT8` … `FLOAT64` constants.
+    pub datatype: u8,
+    /// Number of elements in the field.
+    pub count: u32,
+}
+
+impl PointField {
+    /// `INT8`.
+    pub const INT8: u8 = 1;
+    /// `UINT8`.
+    pub const UINT8: u8 = 2;
+    /// `INT16`.
+    pub const INT16: u8 = 3;
+    /// `UINT16`.
+    pub const UINT16: u8 = 4;
+    /// `INT32`.
+    pub const INT32: u8 = 5;
+    /// `UINT32`.
+    pub const UINT32: u8 = 6;
+    /// `FLOAT32`.
+    pub const FLOAT32: u8 = 7;
+    /// `FLOAT64`.
+    pub const FLOAT64: u8 = 8;
+}
+
+/// `sensor_msgs/msg/PointCloud2`: N-dimensional points as a binary blob laid out by `fields`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PointCloud2 {
+    /// Acquisition time and frame of the points.
+    pub header: Header,
+    /// Rows (1 for an unordered cloud).
+    pub height: u32,
+    /// Points per row.
+    pub width: u32,
+    /// Layout of one point.
+    pub fields: Vec<PointField>,
+    /// Whether the data is big-endian.
+    pub is_bigendian: bool,
+    /// Length of a point \[bytes\].
+    pub point_step: u32,
+    /// Length of a row \[bytes\].
+    pub row_step: u32,
+    /// Point data, `row_step * height` bytes.
+    #[serde(with = "crate::cdr::bytes")]
+    pub data: Vec<u8>,
+    /// True if there are no invalid points.
+    pub is_dense: bool,
+}
+
+impl PointCloud2 {
+    /// An unordered cloud of little-endian `float32` fields named `names`, one point per
+    /// entry of `points` (each as many values as there are names).
+    pub fn from_f32_points(header: Header, names: &[&str], points: impl IntoIterator<Item = Vec<f32>>) -> Self {
+        let fields: Vec<PointField> = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| PointField { name: (*n).to_string(), offset: 4 * i as u32, datatype: PointField::FLOAT32, count: 1 })
+            .collect();
+        let point_step = 4 * names.len() as u32;
+        let mut data = Vec::new();
+        let mut width = 0u32;
+        for p in points {
+            for k in 0..names.len() {
+                data.extend_from_slice(&p.get(k).copied().unwrap_or(f32::NAN).to_le_bytes());
+            }
+            width += 1;
+        }
+        Self { header, height: 1, width, fields, is_bigendian: false, point_step, row_step: point_step * width, data, is_dense: true }
+    }
+
+    /// The values of the `float32` field `name` of every point, or `None` if there is no such
+    /// field, it is not a little-endian `float32`, or the data is shorter than the layout says.
+    pub fn f32_field(&self, name: &str) -> Option<Vec<f32>> {
+        let f = self.fields.iter().find(|f| f.name == name)?;
+        if f.datatype != PointField::FLOAT32 || self.is_bigendian {
+            return None;
+        }
+        let step = self.point_step as usize;
+        let n = self.width as usize * self.height as usize;
+        let off = f.offset as usize;
+        if step < off + 4 || self.data.len() < n.checked_mul(step)? {
+            return None;
+        }
+        Some(
+            (0..n)
+                .map(|i| {
+                    let at = i * step + off;
+                    let b = [self.data[at], self.data[at + 1], self.data[at + 2], self.data[at + 3]];
+                    f32::from_le_bytes(b)
+                })
+                .collect(),
+        )
+    }
+}

@@ -58,6 +58,9 @@ fn type_hashes_match_rosidl_generated_values() {
             "b0e3e692ea2d54a8af2f4ef1930e81556a2db55216b771f8a7d2724ed47bf0e4",
         ),
         ("diagnostic_msgs/msg/KeyValue", "d68081eaa540288c5440753baecef0c4e16e81a5f78ad68902ded5100413bb42"),
+        ("sensor_msgs/msg/PointField", "5c6a4750728c2bcfbbf7037225b20b02d4429634732146b742dee1726637ef01"),
+        // Also in a published rmw_zenoh liveliness key `…/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9198…`.
+        ("sensor_msgs/msg/PointCloud2", "9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5"),
         (
             "service_msgs/msg/ServiceEventInfo",
             "41bcbbe07a75c9b52bc96bfd5c24d7f0fc0a08c0cb7921b3373c5732345a6f45",
@@ -611,6 +614,8 @@ fn rust_types_match_their_msg_definitions() {
     check_against_definition::<sensor_msgs::Image>();
     check_against_definition::<sensor_msgs::RegionOfInterest>();
     check_against_definition::<sensor_msgs::CameraInfo>();
+    check_against_definition::<sensor_msgs::PointField>();
+    check_against_definition::<sensor_msgs::PointCloud2>();
     check_against_definition::<diagnostic_msgs::KeyValue>();
     check_against_definition::<diagnostic_msgs::DiagnosticStatus>();
     check_against_definition::<diagnostic_msgs::DiagnosticArray>();
@@ -930,4 +935,23 @@ fn icd_tables_match_the_code() {
     }
     let clock_qos = Catalogue::default().get(TopicKey::Clock).unwrap().offered_qos_profiles_yaml();
     assert!(icd.contains(&format!("```\n{clock_qos}\n```")), "QoS example in docs/ICD.md");
+}
+
+#[test]
+fn point_cloud_layout_and_round_trip() {
+    let cloud = sensor_msgs::PointCloud2::from_f32_points(
+        std_msgs::Header::default(),
+        &["x", "y", "z", "radius", "vz"],
+        vec![vec![1.0, 2.0, 3.0, 0.5, -1.0], vec![4.0, 5.0, 6.0, 0.5, 2.0]],
+    );
+    assert_eq!((cloud.width, cloud.height, cloud.point_step, cloud.row_step), (2, 1, 20, 40));
+    assert_eq!(cloud.fields[3].offset, 12);
+    assert_eq!(cloud.f32_field("vz").unwrap(), vec![-1.0, 2.0]);
+    assert!(cloud.f32_field("intensity").is_none());
+    let bytes = encode_cdr(&cloud).unwrap();
+    assert_eq!(decode_cdr::<sensor_msgs::PointCloud2>(&bytes).unwrap(), cloud);
+    let mut short = cloud.clone();
+    short.data.truncate(30);
+    assert!(short.f32_field("x").is_none(), "data shorter than the layout");
+    assert_eq!(constant("sensor_msgs/msg/PointField", "FLOAT32"), sensor_msgs::PointField::FLOAT32.to_string());
 }

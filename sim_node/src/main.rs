@@ -48,12 +48,23 @@ enum Command {
         /// Worker threads (results are identical whatever the number).
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Stop at this simulated time (s) instead of the protocol's end (short runs, e.g. the
+        /// reference recordings); the checks are evaluated on what ran.
+        #[arg(long, value_name = "T_S", value_parser = parse_until)]
+        until: Option<f64>,
     },
     /// Parse and validate a protocol without running it.
     Check {
         /// Protocol file.
         protocol: PathBuf,
     },
+}
+
+fn parse_until(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 => Ok(t),
+        _ => Err(format!("--until {s:?}: expected a simulated time in seconds > 0")),
+    }
 }
 
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
@@ -77,8 +88,8 @@ fn main() {
                 2
             }
         },
-        Command::Run { protocol, out, seed, fidelity, threads } => {
-            match run(protocol, out, seed, fidelity, threads) {
+        Command::Run { protocol, out, seed, fidelity, threads, until } => {
+            match run(protocol, out, seed, fidelity, threads, until) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -96,6 +107,7 @@ fn run(
     seed: Option<u64>,
     fidelity: Option<Fidelity>,
     threads: usize,
+    until: Option<f64>,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
     let cfg = proto.sim_config(fidelity, seed)?;
@@ -121,6 +133,7 @@ fn run(
     icfg.force.walls = rec.force_sensor_walls.iter().map(|w| w.name()).collect();
     icfg.rates.science_hz = if rec.science { rec.science_rate_hz } else { 0.0 };
     icfg.rates.drive_state_hz = if rec.drive_state { rec.drive_state_rate_hz } else { 0.0 };
+    icfg.rates.grains_hz = if rec.grains { rec.grains_rate_hz } else { 0.0 };
 
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
@@ -135,6 +148,7 @@ fn run(
     // Register the topics that have a source in this run (walls with a sensor, cameras if on).
     let sensor_walls: Vec<String> = icfg.force.walls.clone();
     let cameras_on = icfg.cameras.is_some();
+    let grains_on = icfg.rates.grains_hz > 0.0;
     let keys: Vec<_> = catalogue
         .by_direction(Direction::Published)
         .map(|s| s.key)
@@ -143,6 +157,7 @@ fn run(
                 sensor_walls.iter().any(|n| n == w.as_str())
             }
             TopicKey::CameraImage(_) | TopicKey::CameraInfo(_) => cameras_on,
+            TopicKey::CellGrains => grains_on,
             _ => true,
         })
         .collect();
@@ -158,6 +173,13 @@ fn run(
     meta.insert("engine".into(), "dem".into());
     meta.insert("fidelity".into(), fid.into());
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
+    // The cell's fixed dimensions, for 3-D views of the recording (docs/ICD.md).
+    let cell = &cfg.cell;
+    meta.insert("cell_width_x_m".into(), cell.width_x_m.to_string());
+    meta.insert("cell_width_y_m".into(), cell.width_y_m.to_string());
+    meta.insert("cell_vessel_height_m".into(), cell.vessel_height_m.to_string());
+    meta.insert("cell_piston_gap_m".into(), cell.piston_gap_m.to_string());
+    meta.insert("cell_motion".into(), format!("{:?}", cell.motion));
     sink.metadata("spacegrains", meta)?;
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -166,7 +188,7 @@ fn run(
         // A second Ctrl-C while finishing falls back to the default handler's behaviour.
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
-    let duration = proto.duration_s();
+    let duration = until.map_or(proto.duration_s(), |t| t.min(proto.duration_s()));
     let grains = cfg.grain_count();
     let t_wall = Instant::now();
     let bar = ProgressBar::new(1000);

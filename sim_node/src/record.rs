@@ -12,7 +12,7 @@ use msgs::catalogue::{Camera, Catalogue, Piston as MPiston, TopicKey, Wall as MW
 use msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use msgs::geometry_msgs::{Accel, AccelStamped, Point, Quaternion, Vector3 as MVec, Wrench, WrenchStamped};
 use msgs::rosgraph_msgs::Clock;
-use msgs::sensor_msgs::{CameraInfo, Image, Imu};
+use msgs::sensor_msgs::{CameraInfo, Image, Imu, PointCloud2};
 use msgs::spacegrains_msgs::{
     CommandAck, DriveState, Impact, ImpactArray, PistonState, ProtocolEvent, SampleBatch, ScienceTelemetry,
 };
@@ -72,12 +72,23 @@ pub struct ProtocolEventOut {
     pub text: String,
 }
 
+/// Fields of `cell/grains` (PointCloud2, float32 each, in this order).
+pub const GRAIN_FIELDS: [&str; 5] = ["x", "y", "z", "radius", "vz"];
+
 /// Encodes each instrument output as (topic key, log time, CDR bytes).
 pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
     use msgs::encode_cdr as cdr;
     let mut v = Vec::new();
     match out {
         Output::Clock { t_s } => v.push((TopicKey::Clock, *t_s, cdr(&Clock { clock: ros_time(*t_s) })?)),
+        Output::Grains { t_s, points } => {
+            let cloud = PointCloud2::from_f32_points(
+                header(*t_s, "cell"),
+                &GRAIN_FIELDS,
+                points.iter().map(|p| p.to_vec()),
+            );
+            v.push((TopicKey::CellGrains, *t_s, cdr(&cloud)?));
+        }
         Output::Accel { piston: p, t_s, a_mps2 } => {
             let mut imu = Imu {
                 header: header(*t_s, &format!("piston_{}", p.name())),

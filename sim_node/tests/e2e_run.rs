@@ -223,6 +223,13 @@ fn decode(schema: &str, data: &[u8]) -> Result<Option<i64>, String> {
             Some(m.header.stamp.as_nanos())
         }
         "sensor_msgs/msg/CameraInfo" => Some(dec::<s::CameraInfo>(data)?.header.stamp.as_nanos()),
+        "sensor_msgs/msg/PointCloud2" => {
+            let m = dec::<s::PointCloud2>(data)?;
+            if m.data.len() != (m.row_step as usize) * (m.height as usize) || m.f32_field("vz").is_none() {
+                return Err(format!("point cloud of {} bytes does not match its layout", m.data.len()));
+            }
+            Some(m.header.stamp.as_nanos())
+        }
         "geometry_msgs/msg/WrenchStamped" => Some(dec::<g::WrenchStamped>(data)?.header.stamp.as_nanos()),
         "geometry_msgs/msg/AccelStamped" => Some(dec::<g::AccelStamped>(data)?.header.stamp.as_nanos()),
         "diagnostic_msgs/msg/DiagnosticArray" => {
@@ -494,7 +501,7 @@ fn assert_check_mcap_ok(file: &Path, topics: &[String]) -> String {
 
 /// Topics of a run with the default force-sensor walls (bottom, top, x_minus), cameras as given.
 fn expected_topics(cameras: bool) -> Vec<String> {
-    let mut t = vec!["/clock".to_string()];
+    let mut t = vec!["/clock".to_string(), "/spacegrains/cell/grains".to_string()];
     for p in ["bottom", "top"] {
         for s in ["accel", "accel/samples", "state"] {
             t.push(format!("/spacegrains/piston/{p}/{s}"));

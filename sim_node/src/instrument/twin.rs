@@ -136,6 +136,8 @@ pub struct StreamRates {
     pub science_hz: f64,
     /// Diagnostics (Hz), default 1.
     pub diagnostics_hz: f64,
+    /// Grain positions, radii and vertical speeds (`cell/grains`) (Hz), default 100; 0 is off.
+    pub grains_hz: f64,
 }
 
 impl Default for StreamRates {
@@ -147,6 +149,7 @@ impl Default for StreamRates {
             drive_state_hz: 100.0,
             science_hz: 10.0,
             diagnostics_hz: 1.0,
+            grains_hz: 100.0,
         }
     }
 }
@@ -212,6 +215,13 @@ pub enum Output {
     Clock {
         /// Time (s).
         t_s: f64,
+    },
+    /// Every grain: `[x, y, z, radius, v_z]` in the cell frame (m, m/s), as `f32`.
+    Grains {
+        /// Time (s).
+        t_s: f64,
+        /// One entry per grain, in grain order.
+        points: Vec<[f32; 5]>,
     },
     /// Decimated accelerometer reading (mean of the full-rate samples since the last one).
     Accel {
@@ -405,6 +415,7 @@ pub struct Instrument {
     drive_state: Option<Schedule>,
     science: Option<Schedule>,
     diagnostics: Option<Schedule>,
+    grains: Option<Schedule>,
     camera: Option<Schedule>,
     last_command_id: u32,
     gravity_fn: Option<Box<dyn crate::engine::AccelerationField>>,
@@ -513,6 +524,7 @@ impl Instrument {
             drive_state: Schedule::new(r.drive_state_hz, dt),
             science: Schedule::new(r.science_hz, dt),
             diagnostics: Schedule::new(r.diagnostics_hz, dt),
+            grains: Schedule::new(r.grains_hz, dt),
             camera: cfg.cameras.as_ref().and_then(|c| Schedule::new(c.frame_rate_hz, dt)),
             piston_impulse_ns: [0.0; 2],
             piston_steps: 0,
@@ -793,6 +805,17 @@ impl Instrument {
         if self.science.as_mut().is_some_and(|s| s.due(step)) {
             Self::emit(sink, Output::Science(science::sample(&self.engine)))?;
         }
+        if self.grains.as_mut().is_some_and(|s| s.due(step)) {
+            let g = self.engine.grains();
+            let points = g
+                .pos
+                .iter()
+                .zip(&g.radius)
+                .zip(&g.vel)
+                .map(|((p, r), v)| [p.x as f32, p.y as f32, p.z as f32, *r as f32, v.z as f32])
+                .collect();
+            Self::emit(sink, Output::Grains { t_s: t, points })?;
+        }
         if self.camera.as_mut().is_some_and(|s| s.due(step)) {
             if let Some(cam) = &self.cfg.cameras {
                 let (z_min, z_max) = self.engine.config().cell.z_extent_m();
@@ -885,6 +908,7 @@ mod tests {
     fn stamp(o: &Output) -> (String, f64) {
         match o {
             Output::Clock { t_s } => ("clock".into(), *t_s),
+            Output::Grains { t_s, .. } => ("grains".into(), *t_s),
             Output::Accel { piston, t_s, .. } => (format!("accel/{}", piston.name()), *t_s),
             Output::Samples { source, t_s, .. } => (format!("samples/{source:?}"), *t_s),
             Output::PistonState { piston, t_s, .. } => (format!("state/{}", piston.name()), *t_s),

@@ -479,6 +479,8 @@ fn build_recording(o: &Origin, r: Option<&RawRecording>) -> R<RecordingOptions> 
             r.drive_state_rate_hz,
             d.drive_state_rate_hz,
         )?,
+        grains: r.grains.unwrap_or(d.grains),
+        grains_rate_hz: rate("recording.grains_rate_hz", r.grains_rate_hz, d.grains_rate_hz)?,
         chunk_size_kib: u32::try_from(chunk)
             .map_err(|_| o.refused("recording.chunk_size_kib", "out of range"))?,
     })
@@ -497,6 +499,7 @@ pub(crate) fn check_rates(o: &Origin, r: &RecordingOptions, cfg: &SimConfig, fid
         (r.cameras, "recording.camera_fps", r.camera_fps),
         (r.science, "recording.science_rate_hz", r.science_rate_hz),
         (r.drive_state, "recording.drive_state_rate_hz", r.drive_state_rate_hz),
+        (r.grains, "recording.grains_rate_hz", r.grains_rate_hz),
     ];
     for (on, path, rate) in streams {
         if on && rate > step_rate_hz {

@@ -116,6 +116,8 @@ pub(crate) struct RawRecording {
     pub science_rate_hz: Option<f64>,
     pub drive_state: Option<bool>,
     pub drive_state_rate_hz: Option<f64>,
+    pub grains: Option<bool>,
+    pub grains_rate_hz: Option<f64>,
     pub chunk_size_kib: Option<i64>,
 }
 

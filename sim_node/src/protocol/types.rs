@@ -112,6 +112,11 @@ pub struct RecordingOptions {
     pub drive_state: bool,
     /// Drive-state rate (Hz).
     pub drive_state_rate_hz: f64,
+    /// Record every grain's position, radius and vertical speed (`cell/grains`, for the 3-D
+    /// views of live and replayed runs).
+    pub grains: bool,
+    /// Grain-positions rate (Hz).
+    pub grains_rate_hz: f64,
     /// MCAP chunk size (KiB).
     pub chunk_size_kib: u32,
 }
@@ -132,6 +137,8 @@ impl Default for RecordingOptions {
             science_rate_hz: 10.0,
             drive_state: true,
             drive_state_rate_hz: 100.0,
+            grains: true,
+            grains_rate_hz: 100.0,
             chunk_size_kib: 1024,
         }
     }

@@ -1,0 +1,235 @@
+//! `bridge`: the twin's bridge tools. `bridge replay FILE.mcap` replays a recording onto the
+//! bus, into a new MCAP file and/or into Rerun (the logic is in `bridge::replay`).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use bridge::bus::Transport;
+use bridge::replay::{self, BusSink, McapCopySink, ReplayOptions, ReplaySink, TopicFilter};
+use clap::{Args, Parser, Subcommand};
+use msgs::catalogue::Catalogue;
+
+/// The SpaceGrains twin's bridge tools.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Replay an MCAP recording (the twin's, or any in the rosbag2 convention) onto the bus, into
+    /// a new MCAP file (--to-mcap) and/or into Rerun (--rerun-save / --rerun-connect). A damaged
+    /// file replays up to where it can be read, and says where it stopped. Exit code 0: done; 2:
+    /// bad input (nothing replayed); 3: stopped on an error; 4: the file was damaged (what was
+    /// readable was replayed).
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Debug)]
+struct ReplayArgs {
+    /// The recording.
+    file: PathBuf,
+    /// Rate factor against the recorded timing, 0.1 … 10.
+    #[arg(long, default_value_t = 1.0, conflicts_with = "fast")]
+    rate: f64,
+    /// As fast as possible (no timing).
+    #[arg(long)]
+    fast: bool,
+    /// Start this many seconds after the recording's first message.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    start: f64,
+    /// End this many seconds after the recording's first message (exclusive).
+    #[arg(long, value_name = "S")]
+    end: Option<f64>,
+    /// Topics to replay (repeatable): a name, or a prefix ending in `*`. Default: all.
+    #[arg(long = "topic", value_name = "PATTERN")]
+    topics: Vec<String>,
+    /// Topics to leave out (repeatable), same patterns.
+    #[arg(long = "exclude", value_name = "PATTERN")]
+    exclude: Vec<String>,
+    /// Loop until interrupted (Ctrl-C).
+    #[arg(long = "loop")]
+    looping: bool,
+    /// Namespace of the catalogue topics (for the bus and Rerun).
+    #[arg(long, default_value = msgs::catalogue::DEFAULT_NAMESPACE)]
+    namespace: String,
+    /// Write the replayed window into a new MCAP file (same schemas, channel metadata and
+    /// messages byte for byte).
+    #[arg(long, value_name = "OUT.mcap")]
+    to_mcap: Option<PathBuf>,
+    /// Publish onto the bus (repeatable): `dds` or `zenoh`.
+    #[arg(long = "bus", value_name = "TRANSPORT")]
+    bus: Vec<String>,
+    #[command(flatten)]
+    rerun: RerunArgs,
+}
+
+/// Rerun output (builds with the `rerun` feature).
+#[derive(Args, Debug)]
+struct RerunArgs {
+    /// Save the views into an .rrd file.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun_save: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy, or HOST:PORT).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    rerun_connect: Option<String>,
+    /// Viewer decimation: show every k-th grains frame.
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    rerun_grains_every: u32,
+    /// Viewer decimation: at most this many camera images per second and camera (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_image_hz: f64,
+    /// Viewer decimation: at most this many points per second on each plot (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_scalar_hz: f64,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let code = match cli.command {
+        Command::Replay(args) => match replay_cmd(args) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                if e.downcast_ref::<replay::ReplayError>().is_some_and(|r| {
+                    matches!(
+                        r,
+                        replay::ReplayError::Open { .. }
+                            | replay::ReplayError::Empty { .. }
+                            | replay::ReplayError::NotMcap { .. }
+                            | replay::ReplayError::Invalid { .. }
+                    )
+                }) {
+                    2
+                } else {
+                    3
+                }
+            }
+        },
+    };
+    std::process::exit(code);
+}
+
+/// The bus transports asked for. DDS and Zenoh are built in parallel branches
+/// (`bridge::dds::DdsTransport`, `bridge::zenoh::ZenohTransport`); until they are merged this
+/// binary has none and says so.
+fn open_transports(names: &[String], _catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
+    if let Some(name) = names.first() {
+        bail!("--bus {name}: this build has no bus transport (DDS and Zenoh come with their own branches)");
+    }
+    Ok(Vec::new())
+}
+
+#[cfg(feature = "rerun")]
+fn open_rerun(args: &RerunArgs, catalogue: &Catalogue) -> Result<Vec<bridge::rerun_sink::RerunLogger>> {
+    use bridge::rerun_sink::{RerunLogger, RerunOptions, RerunTarget};
+    let options = RerunOptions {
+        grains_every: args.rerun_grains_every,
+        image_rate_hz: args.rerun_image_hz,
+        scalar_rate_hz: args.rerun_scalar_hz,
+        ..RerunOptions::default()
+    };
+    let mut loggers = Vec::new();
+    if let Some(path) = &args.rerun_save {
+        loggers.push(RerunLogger::new(&RerunTarget::Save(path.clone()), catalogue, options.clone())?);
+    }
+    if let Some(addr) = &args.rerun_connect {
+        loggers.push(RerunLogger::new(&RerunTarget::connect(Some(addr)), catalogue, options)?);
+    }
+    Ok(loggers)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn open_rerun(args: &RerunArgs, _catalogue: &Catalogue) -> Result<Vec<NoRerun>> {
+    if args.rerun_save.is_some() || args.rerun_connect.is_some() {
+        bail!("this bridge was built without the `rerun` feature (cargo build -p bridge --features rerun)");
+    }
+    Ok(Vec::new())
+}
+
+/// Stands in for the Rerun logger in a build without the `rerun` feature (never constructed).
+#[cfg(not(feature = "rerun"))]
+enum NoRerun {}
+
+#[cfg(not(feature = "rerun"))]
+impl ReplaySink for NoRerun {
+    fn name(&self) -> &'static str {
+        match *self {}
+    }
+    fn message(&mut self, _msg: &replay::ReplayMessage<'_>, _loop_offset_ns: u64) -> Result<(), replay::ReplayError> {
+        match *self {}
+    }
+}
+
+fn replay_cmd(args: ReplayArgs) -> Result<i32> {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let options = ReplayOptions {
+        rate: (!args.fast).then_some(args.rate),
+        start_s: args.start,
+        end_s: args.end,
+        topics: TopicFilter { include: args.topics.clone(), exclude: args.exclude.clone() },
+        passes: if args.looping { 0 } else { 1 },
+        stop: Some(stop),
+    };
+    options.validate()?;
+    let catalogue = Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
+    let bytes = replay::load(&args.file)?;
+
+    let transports = open_transports(&args.bus, &catalogue)?;
+    let mut bus = (!transports.is_empty()).then(|| BusSink::new(transports, catalogue.clone()));
+    let mut copy = args.to_mcap.as_deref().map(McapCopySink::new);
+    let mut rerun = open_rerun(&args.rerun, &catalogue)?;
+    let mut sinks: Vec<&mut dyn ReplaySink> = Vec::new();
+    if let Some(b) = bus.as_mut() {
+        sinks.push(b);
+    }
+    if let Some(c) = copy.as_mut() {
+        sinks.push(c);
+    }
+    for r in rerun.iter_mut() {
+        sinks.push(r);
+    }
+    if sinks.is_empty() {
+        bail!("nothing to replay into: give --to-mcap, --rerun-save, --rerun-connect or --bus");
+    }
+    let report = replay::replay(&args.file, &bytes, &options, &mut sinks)?;
+
+    let (a, b) = report.window_ns;
+    println!(
+        "replayed   {} messages on {} topics, window {:.6} … {:.6} s, {} pass(es)",
+        report.messages,
+        report.per_topic.len(),
+        a as f64 * 1e-9,
+        b as f64 * 1e-9,
+        report.passes
+    );
+    if let Some(l) = report.lateness {
+        println!(
+            "timing     late by median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            l.median_s * 1e3,
+            l.p99_s * 1e3,
+            l.max_s * 1e3
+        );
+    }
+    if let (Some(c), Some(out)) = (&copy, &args.to_mcap) {
+        println!("to-mcap    {} ({} messages)", out.display(), c.messages);
+    }
+    if let Some(b) = &bus {
+        for (topic, n) in &b.not_on_bus {
+            println!("bus        {topic}: {n} messages not published (not in the catalogue)");
+        }
+    }
+    if let Some(t) = &report.truncated {
+        eprintln!("warning: {}: damaged recording, {t}", args.file.display());
+        return Ok(4);
+    }
+    Ok(0)
+}

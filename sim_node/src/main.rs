@@ -52,12 +52,97 @@ enum Command {
         /// reference recordings); the checks are evaluated on what ran.
         #[arg(long, value_name = "T_S", value_parser = parse_until)]
         until: Option<f64>,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
     /// Parse and validate a protocol without running it.
     Check {
         /// Protocol file.
         protocol: PathBuf,
     },
+}
+
+/// Live views in Rerun (needs the `rerun` feature). They get what the recording gets; the
+/// decimation options thin only what the viewer gets.
+#[derive(clap::Args, Debug)]
+struct RerunArgs {
+    /// Save the views into an .rrd file as the run goes.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun_save: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy, or HOST:PORT).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    rerun_connect: Option<String>,
+    /// Viewer decimation: show every k-th grains frame.
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    rerun_grains_every: u32,
+    /// Viewer decimation: at most this many camera images per second and camera (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_image_hz: f64,
+    /// Viewer decimation: at most this many points per second on each plot (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_scalar_hz: f64,
+}
+
+#[cfg(feature = "rerun")]
+mod rerun_tap {
+    //! The Rerun logger as a [`MessageTap`] of the recording.
+    use std::collections::BTreeMap;
+
+    use anyhow::Result;
+    use bridge::rerun_sink::{RerunLogger, RerunOptions, RerunTarget};
+    use msgs::catalogue::Catalogue;
+    use sim_node::record::MessageTap;
+
+    use super::RerunArgs;
+
+    struct Tap(RerunLogger);
+
+    impl MessageTap for Tap {
+        fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<()> {
+            Ok(self.0.metadata(name, values)?)
+        }
+        fn message(&mut self, topic: &str, t_ns: u64, cdr: &[u8]) -> Result<()> {
+            Ok(self.0.message(topic, t_ns as i64, cdr)?)
+        }
+        fn finish(&mut self) -> Result<()> {
+            Ok(self.0.flush()?)
+        }
+    }
+
+    /// The taps asked for on the command line.
+    pub fn open(args: &RerunArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn MessageTap>>> {
+        let options = RerunOptions {
+            grains_every: args.rerun_grains_every,
+            image_rate_hz: args.rerun_image_hz,
+            scalar_rate_hz: args.rerun_scalar_hz,
+            ..RerunOptions::default()
+        };
+        let mut taps: Vec<Box<dyn MessageTap>> = Vec::new();
+        if let Some(path) = &args.rerun_save {
+            taps.push(Box::new(Tap(RerunLogger::new(&RerunTarget::Save(path.clone()), catalogue, options.clone())?)));
+        }
+        if let Some(addr) = &args.rerun_connect {
+            taps.push(Box::new(Tap(RerunLogger::new(&RerunTarget::connect(Some(addr)), catalogue, options)?)));
+        }
+        Ok(taps)
+    }
+}
+
+#[cfg(not(feature = "rerun"))]
+mod rerun_tap {
+    use anyhow::{bail, Result};
+    use msgs::catalogue::Catalogue;
+    use sim_node::record::MessageTap;
+
+    use super::RerunArgs;
+
+    /// Without the `rerun` feature: an error if a Rerun option was given.
+    pub fn open(args: &RerunArgs, _catalogue: &Catalogue) -> Result<Vec<Box<dyn MessageTap>>> {
+        if args.rerun_save.is_some() || args.rerun_connect.is_some() {
+            bail!("this sim_node was built without the `rerun` feature (cargo build -p sim_node --features rerun)");
+        }
+        Ok(Vec::new())
+    }
 }
 
 fn parse_until(s: &str) -> Result<f64, String> {
@@ -88,8 +173,8 @@ fn main() {
                 2
             }
         },
-        Command::Run { protocol, out, seed, fidelity, threads, until } => {
-            match run(protocol, out, seed, fidelity, threads, until) {
+        Command::Run { protocol, out, seed, fidelity, threads, until, rerun } => {
+            match run(protocol, out, seed, fidelity, threads, until, &rerun) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -108,6 +193,7 @@ fn run(
     fidelity: Option<Fidelity>,
     threads: usize,
     until: Option<f64>,
+    rerun: &RerunArgs,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
     let cfg = proto.sim_config(fidelity, seed)?;
@@ -165,7 +251,11 @@ fn run(
         chunk_size_bytes: u64::from(rec.chunk_size_kib.max(1)) * 1024,
         ..bridge::RecorderOptions::default()
     };
+    let taps = rerun_tap::open(rerun, &catalogue)?;
     let mut sink = McapSink::create(&mcap_path, catalogue, &keys, options)?;
+    for tap in taps {
+        sink.add_tap(tap);
+    }
     let mut meta = BTreeMap::new();
     meta.insert("protocol".into(), proto.name().to_string());
     meta.insert("protocol_file".into(), path.display().to_string());

@@ -266,6 +266,29 @@ pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
     Ok(v)
 }
 
+/// Receives what the recording gets, as it is written: the metadata records and every message
+/// as (topic, log time, CDR bytes). The Rerun logger is one (`sim_node run --rerun-…`), so that
+/// live views and replays of the file go through the same messages.
+pub trait MessageTap: Send {
+    /// A metadata record (e.g. `spacegrains`, with the cell's dimensions).
+    fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<()>;
+    /// One message of `topic` at log time `t_ns` (simulated ns).
+    fn message(&mut self, topic: &str, t_ns: u64, cdr: &[u8]) -> Result<()>;
+    /// The run is over.
+    fn finish(&mut self) -> Result<()>;
+}
+
+/// A tap that fails is reported once and dropped: the recording goes on without it.
+fn keep_tap(result: Result<()>) -> bool {
+    match result {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("warning: {e:#}; that stream stops here, the recording goes on");
+            false
+        }
+    }
+}
+
 /// Records the instrument's outputs into an MCAP file.
 pub struct McapSink {
     rec: Option<McapRecorder>,
@@ -277,6 +300,8 @@ pub struct McapSink {
     last_t: HashMap<TopicKey, u64>,
     /// Protocol observations captured from science samples.
     pub science: Vec<crate::instrument::science::ScienceSample>,
+    /// Receivers of every message written (see [`MessageTap`]).
+    taps: Vec<Box<dyn MessageTap>>,
 }
 
 impl std::fmt::Debug for McapSink {
@@ -316,11 +341,18 @@ impl McapSink {
             counts: BTreeMap::new(),
             last_t: HashMap::new(),
             science: Vec::new(),
+            taps: Vec::new(),
         })
+    }
+
+    /// Adds a receiver of everything written from now on.
+    pub fn add_tap(&mut self, tap: Box<dyn MessageTap>) {
+        self.taps.push(tap);
     }
 
     /// Writes the `spacegrains` metadata record.
     pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<()> {
+        self.taps.retain_mut(|tap| keep_tap(tap.metadata(name, &values)));
         self.rec
             .as_mut()
             .ok_or_else(|| anyhow!("recording already finished"))?
@@ -353,6 +385,8 @@ impl McapSink {
         rec.write(id, t_ns, t_ns, bytes)?;
         if let Some(spec) = self.catalogue.get(key) {
             *self.counts.entry(spec.name.clone()).or_insert(0) += 1;
+            let name = &spec.name;
+            self.taps.retain_mut(|tap| keep_tap(tap.message(name, t_ns, bytes)));
         }
         Ok(())
     }
@@ -360,7 +394,11 @@ impl McapSink {
     /// Finishes the file (summary, index).
     pub fn finish(&mut self) -> Result<RecordingSummary> {
         let rec = self.rec.take().ok_or_else(|| anyhow!("recording already finished"))?;
-        Ok(rec.finish()?)
+        let summary = rec.finish()?;
+        for mut tap in self.taps.drain(..) {
+            keep_tap(tap.finish());
+        }
+        Ok(summary)
     }
 }
 

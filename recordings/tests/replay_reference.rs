@@ -1,0 +1,92 @@
+//! Every shipped protocol has a reference recording, and each replays: into a new MCAP file
+//! byte for byte, and onto an in-memory bus with every catalogue topic published.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use bridge::bus::{BusError, Incoming, ReplyToken, Transport, TransportStats};
+use bridge::replay::{self, BusSink, McapCopySink, ReplayOptions};
+use msgs::catalogue::{Catalogue, TopicSpec};
+use recordings::{reference_recording, PROTOCOLS};
+
+/// Counts what is published per topic.
+struct Counting(Arc<Mutex<BTreeMap<String, u64>>>);
+
+impl Transport for Counting {
+    fn name(&self) -> &'static str {
+        "memory"
+    }
+    fn publish(&mut self, topic: &TopicSpec, _stamp_ns: i64, _cdr: &[u8]) -> Result<(), BusError> {
+        *self.0.lock().unwrap().entry(topic.name.clone()).or_insert(0) += 1;
+        Ok(())
+    }
+    fn poll(&mut self, _into: &mut Vec<Incoming>) -> Result<(), BusError> {
+        Ok(())
+    }
+    fn respond(&mut self, token: ReplyToken, _response_cdr: &[u8]) -> Result<(), BusError> {
+        Err(BusError::UnknownToken { transport: "memory", token: token.0 })
+    }
+    fn stats(&self) -> TransportStats {
+        TransportStats::default()
+    }
+    fn shutdown(&mut self, _timeout: Duration) -> Result<TransportStats, BusError> {
+        Ok(TransportStats::default())
+    }
+}
+
+fn messages_of(bytes: &[u8]) -> Vec<(String, u32, u64, u64, Vec<u8>)> {
+    mcap::MessageStream::new(bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.sequence, m.log_time, m.publish_time, m.data.into_owned())
+        })
+        .collect()
+}
+
+#[test]
+fn every_reference_recording_replays() {
+    let tmp = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("reference-replay");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut total_bytes = 0;
+    for protocol in PROTOCOLS {
+        let path = reference_recording(protocol);
+        let bytes = replay::load(&path)
+            .unwrap_or_else(|e| panic!("{e} (regenerate with scripts/make-reference-recordings.sh)"));
+        total_bytes += bytes.len();
+        let source = messages_of(&bytes);
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished recording");
+        let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+        assert_eq!(meta.name, "spacegrains");
+        assert_eq!(meta.metadata["protocol"], protocol.name, "{}", path.display());
+        for key in ["cell_width_x_m", "cell_width_y_m", "cell_vessel_height_m", "cell_piston_gap_m"] {
+            assert!(meta.metadata.contains_key(key), "{}: metadata lacks {key}", protocol.name);
+        }
+        for topic in ["/clock", "/spacegrains/cell/grains", "/spacegrains/piston/bottom/state", "/spacegrains/science"] {
+            assert!(source.iter().any(|m| m.0 == topic), "{}: no {topic}", protocol.name);
+        }
+
+        // Into a new MCAP file: the same messages, byte for byte.
+        let out = tmp.join(format!("{}.mcap", protocol.name));
+        let mut copy = McapCopySink::new(&out);
+        let log: Arc<Mutex<BTreeMap<String, u64>>> = Arc::default();
+        let mut bus = BusSink::new(vec![Box::new(Counting(log.clone()))], Catalogue::default());
+        let options = ReplayOptions { rate: None, ..Default::default() };
+        let report = replay::replay(&path, &bytes, &options, &mut [&mut copy, &mut bus]).unwrap();
+        assert!(report.truncated.is_none(), "{}: {:?}", protocol.name, report.truncated);
+        assert_eq!(report.messages as usize, source.len());
+        assert_eq!(messages_of(&std::fs::read(&out).unwrap()), source, "{}: copy differs", protocol.name);
+
+        // Onto the bus: every message of the twin's recording is a catalogue topic.
+        assert!(bus.not_on_bus.is_empty(), "{}: {:?}", protocol.name, bus.not_on_bus);
+        let mut want: BTreeMap<String, u64> = BTreeMap::new();
+        for m in &source {
+            *want.entry(m.0.clone()).or_insert(0) += 1;
+        }
+        assert_eq!(*log.lock().unwrap(), want, "{}: published per topic", protocol.name);
+    }
+    // "A few MiB in all."
+    assert!(total_bytes < 8 << 20, "reference recordings take {total_bytes} bytes");
+}

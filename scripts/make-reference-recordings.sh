@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates recordings/reference/<protocol>.mcap: one short run (UNTIL_S of simulated time,
-# default 0.05 s, fast fidelity, the protocol's seed) of each shipped protocol
+# default 0.1 s, fast fidelity, the protocol's seed) of each shipped protocol
 # (recordings/protocols/*.toml), small enough for the repository. The runs are deterministic, so
 # regenerating with the same code gives the same files byte for byte. The checks of a protocol
 # are evaluated on the short run and usually fail (their windows lie beyond it): a run that exits
@@ -10,7 +10,7 @@
 #        UNTIL_S=0.1 scripts/make-reference-recordings.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-until_s="${UNTIL_S:-0.05}"
+until_s="${UNTIL_S:-0.1}"
 out=recordings/reference
 mkdir -p "$out"
 cargo build --quiet -p sim_node --bin sim_node

@@ -8,11 +8,12 @@ echo "== python tools (scripts/setup-python.sh)"
 bash scripts/setup-python.sh
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
-echo "== cargo clippy -D warnings"
+echo "== cargo clippy -D warnings (default features, then all features: the Rerun sink)"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
-echo "== cargo test"
+cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings
+echo "== cargo test (all features: the Rerun sink and its .rrd checks included)"
 mkdir -p target
-cargo test --workspace 2>&1 | tee target/test.log
+cargo test --workspace --all-features 2>&1 | tee target/test.log
 # One closing line for the whole run, counted from cargo's per-binary results.
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i; if ($(i+1) ~ /^ignored/) s += $i } }
      END { printf "%d passed, %d failed, %d skipped\n", p, f, s }' target/test.log

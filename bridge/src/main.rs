@@ -160,7 +160,11 @@ impl ReplaySink for NoRerun {
     fn name(&self) -> &'static str {
         match *self {}
     }
-    fn message(&mut self, _msg: &replay::ReplayMessage<'_>, _loop_offset_ns: u64) -> Result<(), replay::ReplayError> {
+    fn message(
+        &mut self,
+        _msg: &replay::ReplayMessage<'_>,
+        _loop_offset_ns: u64,
+    ) -> Result<(), replay::ReplayError> {
         match *self {}
     }
 }
@@ -180,7 +184,8 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         stop: Some(stop),
     };
     options.validate()?;
-    let catalogue = Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
+    let catalogue =
+        Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
     let bytes = replay::load(&args.file)?;
 
     let transports = open_transports(&args.bus, &catalogue)?;

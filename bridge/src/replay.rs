@@ -199,7 +199,8 @@ pub struct ReadReport {
 /// # Errors
 /// [`ReplayError::Open`], [`ReplayError::Empty`], [`ReplayError::NotMcap`].
 pub fn load(path: &Path) -> Result<Vec<u8>, ReplayError> {
-    let bytes = std::fs::read(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
+    let bytes =
+        std::fs::read(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
     check_magic(path, &bytes)?;
     Ok(bytes)
 }
@@ -420,7 +421,14 @@ pub struct ReplayOptions {
 
 impl Default for ReplayOptions {
     fn default() -> Self {
-        Self { rate: Some(1.0), start_s: 0.0, end_s: None, topics: TopicFilter::default(), passes: 1, stop: None }
+        Self {
+            rate: Some(1.0),
+            start_s: 0.0,
+            end_s: None,
+            topics: TopicFilter::default(),
+            passes: 1,
+            stop: None,
+        }
     }
 }
 
@@ -581,7 +589,10 @@ pub fn replay(
                 stop_now = true;
                 return Ok(Flow::Stop);
             }
-            if msg.log_time_ns < start_ns || msg.log_time_ns >= end_ns || !options.topics.keeps(&msg.channel.topic) {
+            if msg.log_time_ns < start_ns
+                || msg.log_time_ns >= end_ns
+                || !options.topics.keeps(&msg.channel.topic)
+            {
                 return Ok(Flow::Continue);
             }
             let target = options.rate.map(|rate| {
@@ -695,7 +706,8 @@ impl ReplaySink for BusSink {
     fn message(&mut self, msg: &ReplayMessage<'_>, loop_offset_ns: u64) -> Result<(), ReplayError> {
         let t_ns = msg.log_time_ns.saturating_add(loop_offset_ns);
         if !self.recording_has_clock && self.last_clock_ns.is_none_or(|c| t_ns >= c + self.clock_period_ns) {
-            let clock = msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t_ns as i64) };
+            let clock =
+                msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t_ns as i64) };
             let cdr = msgs::encode_cdr(&clock)
                 .map_err(|e| ReplayError::Sink { sink: "bus", message: format!("/clock: {e}") })?;
             let clock_topic = self.catalogue.get(TopicKey::Clock).map(|c| c.name.clone()).unwrap_or_default();
@@ -762,12 +774,15 @@ impl ReplaySink for McapCopySink {
         let file = File::create(&self.path).map_err(|e| self.err(e))?;
         let options = mcap::WriteOptions::new()
             .profile(profile)
-            .library(format!("spacegrains-bridge/{} replay; {}", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+            .library(format!(
+                "spacegrains-bridge/{} replay; {}",
+                env!("CARGO_PKG_VERSION"),
+                mcap::LIBRARY_IDENTIFIER
+            ))
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(self.chunk_size_bytes))
             .use_chunks(true);
-        let writer =
-            mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| self.err(e))?;
+        let writer = mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| self.err(e))?;
         self.writer = Some(writer);
         Ok(())
     }
@@ -794,7 +809,9 @@ impl ReplaySink for McapCopySink {
 
     fn message(&mut self, msg: &ReplayMessage<'_>, loop_offset_ns: u64) -> Result<(), ReplayError> {
         let Some(&channel_id) = self.channels.get(&msg.channel.id) else {
-            return Err(self.err(format!("channel {} of {} was not declared", msg.channel.id, msg.channel.topic)));
+            return Err(
+                self.err(format!("channel {} of {} was not declared", msg.channel.id, msg.channel.topic))
+            );
         };
         let header = MessageHeader {
             channel_id,
@@ -831,7 +848,8 @@ mod tests {
     fn topic_filter() {
         let all = TopicFilter::default();
         assert!(all.keeps("/x"));
-        let f = TopicFilter { include: vec!["/spacegrains/piston/*".into(), "/clock".into()], exclude: vec![] };
+        let f =
+            TopicFilter { include: vec!["/spacegrains/piston/*".into(), "/clock".into()], exclude: vec![] };
         assert!(f.keeps("/clock"));
         assert!(f.keeps("/spacegrains/piston/top/state"));
         assert!(!f.keeps("/clocks"));

@@ -146,9 +146,14 @@ impl RerunOptions {
                 reason: "log every k-th grains frame, k >= 1",
             });
         }
-        for (what, v) in [("image rate (Hz)", self.image_rate_hz), ("scalar rate (Hz)", self.scalar_rate_hz)] {
+        for (what, v) in [("image rate (Hz)", self.image_rate_hz), ("scalar rate (Hz)", self.scalar_rate_hz)]
+        {
             if !v.is_finite() || v < 0.0 {
-                return Err(RerunError::Invalid { what, value: v.to_string(), reason: "a rate >= 0 (0: no limit)" });
+                return Err(RerunError::Invalid {
+                    what,
+                    value: v.to_string(),
+                    reason: "a rate >= 0 (0: no limit)",
+                });
             }
         }
         if !(self.piston_thickness_m.is_finite() && self.piston_thickness_m > 0.0) {
@@ -221,16 +226,21 @@ impl RerunLogger {
     ///
     /// # Errors
     /// [`RerunError::Open`], or an option out of range.
-    pub fn new(target: &RerunTarget, catalogue: &Catalogue, options: RerunOptions) -> Result<Self, RerunError> {
+    pub fn new(
+        target: &RerunTarget,
+        catalogue: &Catalogue,
+        options: RerunOptions,
+    ) -> Result<Self, RerunError> {
         options.validate()?;
         let builder = RecordingStreamBuilder::new(APPLICATION_ID);
         let rec = match target {
             RerunTarget::Connect(url) => builder
                 .connect_grpc_opts(url.clone())
                 .map_err(|e| RerunError::Open { target: url.clone(), message: e.to_string() })?,
-            RerunTarget::Save(path) => builder
-                .save(path.clone())
-                .map_err(|e| RerunError::Open { target: path.display().to_string(), message: e.to_string() })?,
+            RerunTarget::Save(path) => builder.save(path.clone()).map_err(|e| RerunError::Open {
+                target: path.display().to_string(),
+                message: e.to_string(),
+            })?,
         };
         let keys = catalogue.entries().iter().map(|e| (e.name.clone(), e.key)).collect();
         let logger = Self {
@@ -264,7 +274,8 @@ impl RerunLogger {
         if name != crate::record::TWIN_METADATA_NAME {
             return Ok(());
         }
-        let get = |k: &str| values.get(k).and_then(|v| v.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0);
+        let get =
+            |k: &str| values.get(k).and_then(|v| v.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0);
         let (Some(width_x_m), Some(width_y_m), Some(vessel_height_m), Some(piston_gap_m)) = (
             get("cell_width_x_m"),
             get("cell_width_y_m"),
@@ -352,7 +363,8 @@ impl RerunLogger {
                     return Ok(false);
                 }
                 let field = |n: &str| cloud.f32_field(n);
-                let (Some(x), Some(y), Some(z), Some(r)) = (field("x"), field("y"), field("z"), field("radius"))
+                let (Some(x), Some(y), Some(z), Some(r)) =
+                    (field("x"), field("y"), field("z"), field("radius"))
                 else {
                     return Ok(false);
                 };
@@ -427,14 +439,20 @@ impl RerunLogger {
                         };
                         let b = rerun::Boxes3D::from_centers_and_half_sizes(
                             [[0.0, 0.0, zc as f32]],
-                            [[(cell.width_x_m / 2.0) as f32, (cell.width_y_m / 2.0) as f32, (th / 2.0) as f32]],
+                            [[
+                                (cell.width_x_m / 2.0) as f32,
+                                (cell.width_y_m / 2.0) as f32,
+                                (th / 2.0) as f32,
+                            ]],
                         )
                         .with_colors([rerun::Color::from_rgb(160, 160, 170)])
                         .with_fill_mode(rerun::FillMode::Solid);
                         self.rec.log(boxed, &b).map_err(|e| log_err(boxed, e))?;
                         if cell.whole_box && p == Piston::Bottom {
                             let dz = st.position_m + cell.piston_gap_m / 2.0;
-                            self.rec.log("/cell/walls", &walls_box(&cell, dz)).map_err(|e| log_err("/cell/walls", e))?;
+                            self.rec
+                                .log("/cell/walls", &walls_box(&cell, dz))
+                                .map_err(|e| log_err("/cell/walls", e))?;
                         }
                         shown = true;
                     }
@@ -504,9 +522,14 @@ impl RerunLogger {
                 let Some(d) = dec::<msgs::diagnostic_msgs::DiagnosticArray>(cdr) else { return Ok(false) };
                 let mut shown = false;
                 for s in d.status {
-                    let values: Vec<String> = s.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
+                    let values: Vec<String> =
+                        s.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
                     let level = if s.level == 0 { "INFO" } else { "WARN" };
-                    shown |= self.text("/log/diagnostics", format!("{}: {} ({})", s.name, s.message, values.join(", ")), level)?;
+                    shown |= self.text(
+                        "/log/diagnostics",
+                        format!("{}: {} ({})", s.name, s.message, values.join(", ")),
+                        level,
+                    )?;
                 }
                 Ok(shown)
             }

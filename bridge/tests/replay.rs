@@ -64,7 +64,8 @@ fn add(rec: &mut McapRecorder, spec: &TopicSpec) -> bridge::ChannelId {
 /// Small chunks, so that truncation cuts between chunks as well as inside them.
 fn make_recording(name: &str, span_ms: u64, with_clock: bool) -> std::path::PathBuf {
     let path = temp_path(name);
-    let options = RecorderOptions { chunk_size_bytes: 16 * 1024, sync_on_finish: false, ..Default::default() };
+    let options =
+        RecorderOptions { chunk_size_bytes: 16 * 1024, sync_on_finish: false, ..Default::default() };
     let mut rec = McapRecorder::create(&path, options).unwrap();
     let cat = Catalogue::default();
     let clock = with_clock.then(|| add(&mut rec, cat.get(TopicKey::Clock).unwrap()));
@@ -88,7 +89,8 @@ fn make_recording(name: &str, span_ms: u64, with_clock: bool) -> std::path::Path
     for ms in 0..span_ms {
         let t = t0_ns + ms * 1_000_000;
         if let Some(clock) = clock {
-            let c = msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t as i64) };
+            let c =
+                msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t as i64) };
             rec.write(clock, t, t, &msgs::encode_cdr(&c).unwrap()).unwrap();
         }
         let mut imu = msgs::sensor_msgs::Imu::default();
@@ -221,15 +223,14 @@ fn replay_into_mcap_is_byte_for_byte_for_the_window() {
     let bytes = replay::load(&path).unwrap();
     let mut copy = McapCopySink::new(&out);
     let filter = TopicFilter { include: vec![], exclude: vec!["/clock".into()] };
-    let options = ReplayOptions { rate: None, start_s: 0.25, end_s: Some(0.75), topics: filter, ..Default::default() };
+    let options =
+        ReplayOptions { rate: None, start_s: 0.25, end_s: Some(0.75), topics: filter, ..Default::default() };
     let report = replay::replay(&path, &bytes, &options, &mut [&mut copy]).unwrap();
     assert!(report.truncated.is_none());
 
     let (lo, hi) = (5_250_000_000u64, 5_750_000_000u64);
-    let expected: Vec<_> = messages_of(&bytes)
-        .into_iter()
-        .filter(|m| m.0 != "/clock" && (lo..hi).contains(&m.2))
-        .collect();
+    let expected: Vec<_> =
+        messages_of(&bytes).into_iter().filter(|m| m.0 != "/clock" && (lo..hi).contains(&m.2)).collect();
     let copied_bytes = std::fs::read(&out).unwrap();
     let copied = messages_of(&copied_bytes);
     assert_eq!(copied.len(), 500 + 50 + 5);
@@ -244,7 +245,14 @@ fn replay_into_mcap_is_byte_for_byte_for_the_window() {
             .values()
             .map(|c| {
                 let schema = c.schema.as_ref().unwrap();
-                (c.topic.clone(), c.message_encoding.clone(), c.metadata.clone(), schema.name.clone(), schema.encoding.clone(), schema.data.to_vec())
+                (
+                    c.topic.clone(),
+                    c.message_encoding.clone(),
+                    c.metadata.clone(),
+                    schema.name.clone(),
+                    schema.encoding.clone(),
+                    schema.data.to_vec(),
+                )
             })
             .collect();
         v.sort();

@@ -22,7 +22,11 @@ fn rerun_cli() -> PathBuf {
     let cli = root.join(".venv/bin/rerun");
     let works = |p: &Path| Command::new(p).arg("--version").output().is_ok_and(|o| o.status.success());
     if !works(&cli) {
-        let out = Command::new("bash").arg(root.join("scripts/setup-python.sh")).current_dir(&root).output().unwrap();
+        let out = Command::new("bash")
+            .arg(root.join("scripts/setup-python.sh"))
+            .current_dir(&root)
+            .output()
+            .unwrap();
         assert!(out.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&out.stderr));
         assert!(works(&cli), "{} does not run after scripts/setup-python.sh", cli.display());
     }
@@ -75,7 +79,8 @@ fn reference_recordings_replay_into_verified_rrd_files() {
         let rrd = tmp.join(format!("{name}.rrd"));
         let bytes = replay::load(&path).unwrap();
         let mut logger =
-            RerunLogger::new(&RerunTarget::Save(rrd.clone()), &Catalogue::default(), RerunOptions::default()).unwrap();
+            RerunLogger::new(&RerunTarget::Save(rrd.clone()), &Catalogue::default(), RerunOptions::default())
+                .unwrap();
         let options = ReplayOptions { rate: None, ..Default::default() };
         replay::replay(&path, &bytes, &options, &mut [&mut logger]).unwrap();
         let logged = logger.logged.clone();

@@ -153,11 +153,20 @@ pub struct PointCloud2 {
 impl PointCloud2 {
     /// An unordered cloud of little-endian `float32` fields named `names`, one point per
     /// entry of `points` (each as many values as there are names).
-    pub fn from_f32_points(header: Header, names: &[&str], points: impl IntoIterator<Item = Vec<f32>>) -> Self {
+    pub fn from_f32_points(
+        header: Header,
+        names: &[&str],
+        points: impl IntoIterator<Item = Vec<f32>>,
+    ) -> Self {
         let fields: Vec<PointField> = names
             .iter()
             .enumerate()
-            .map(|(i, n)| PointField { name: (*n).to_string(), offset: 4 * i as u32, datatype: PointField::FLOAT32, count: 1 })
+            .map(|(i, n)| PointField {
+                name: (*n).to_string(),
+                offset: 4 * i as u32,
+                datatype: PointField::FLOAT32,
+                count: 1,
+            })
             .collect();
         let point_step = 4 * names.len() as u32;
         let mut data = Vec::new();
@@ -168,7 +177,17 @@ impl PointCloud2 {
             }
             width += 1;
         }
-        Self { header, height: 1, width, fields, is_bigendian: false, point_step, row_step: point_step * width, data, is_dense: true }
+        Self {
+            header,
+            height: 1,
+            width,
+            fields,
+            is_bigendian: false,
+            point_step,
+            row_step: point_step * width,
+            data,
+            is_dense: true,
+        }
     }
 
     /// The values of the `float32` field `name` of every point, or `None` if there is no such

@@ -953,5 +953,8 @@ fn point_cloud_layout_and_round_trip() {
     let mut short = cloud.clone();
     short.data.truncate(30);
     assert!(short.f32_field("x").is_none(), "data shorter than the layout");
-    assert_eq!(constant("sensor_msgs/msg/PointField", "FLOAT32"), sensor_msgs::PointField::FLOAT32.to_string());
+    assert_eq!(
+        constant("sensor_msgs/msg/PointField", "FLOAT32"),
+        sensor_msgs::PointField::FLOAT32.to_string()
+    );
 }

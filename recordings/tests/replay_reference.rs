@@ -64,7 +64,9 @@ fn every_reference_recording_replays() {
         for key in ["cell_width_x_m", "cell_width_y_m", "cell_vessel_height_m", "cell_piston_gap_m"] {
             assert!(meta.metadata.contains_key(key), "{}: metadata lacks {key}", protocol.name);
         }
-        for topic in ["/clock", "/spacegrains/cell/grains", "/spacegrains/piston/bottom/state", "/spacegrains/science"] {
+        for topic in
+            ["/clock", "/spacegrains/cell/grains", "/spacegrains/piston/bottom/state", "/spacegrains/science"]
+        {
             assert!(source.iter().any(|m| m.0 == topic), "{}: no {topic}", protocol.name);
         }
 

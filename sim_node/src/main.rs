@@ -119,10 +119,18 @@ mod rerun_tap {
         };
         let mut taps: Vec<Box<dyn MessageTap>> = Vec::new();
         if let Some(path) = &args.rerun_save {
-            taps.push(Box::new(Tap(RerunLogger::new(&RerunTarget::Save(path.clone()), catalogue, options.clone())?)));
+            taps.push(Box::new(Tap(RerunLogger::new(
+                &RerunTarget::Save(path.clone()),
+                catalogue,
+                options.clone(),
+            )?)));
         }
         if let Some(addr) = &args.rerun_connect {
-            taps.push(Box::new(Tap(RerunLogger::new(&RerunTarget::connect(Some(addr)), catalogue, options)?)));
+            taps.push(Box::new(Tap(RerunLogger::new(
+                &RerunTarget::connect(Some(addr)),
+                catalogue,
+                options,
+            )?)));
         }
         Ok(taps)
     }

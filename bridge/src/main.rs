@@ -119,7 +119,12 @@ fn main() {
 /// binary has none and says so.
 fn open_transports(names: &[String], _catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
     if let Some(name) = names.first() {
-        bail!("--bus {name}: this build has no bus transport (DDS and Zenoh come with their own branches)");
+        return Err(replay::ReplayError::Invalid {
+            what: "--bus",
+            value: name.clone(),
+            reason: "this build has no bus transport yet (DDS and Zenoh come with their own branches)",
+        }
+        .into());
     }
     Ok(Vec::new())
 }

@@ -574,10 +574,9 @@ pub fn replay(
     let stopped = || options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
     'passes: loop {
         let loop_offset_ns = span_ns.saturating_mul(u64::from(pass));
-        let wall_start = Instant::now();
-        if pass == 0 {
-            report.schedule_start = Some(wall_start);
-        }
+        // The schedule starts with the first message of the window, once the sinks have taken
+        // the channels and metadata (creating files, sending a blueprint, ...).
+        let mut wall_start: Option<Instant> = None;
         let first_pass = pass == 0;
         let mut stop_now = false;
         read_mcap(path, bytes, |ev| {
@@ -595,9 +594,14 @@ pub fn replay(
             {
                 return Ok(Flow::Continue);
             }
+            // A window that starts before its first message waits that gap too.
+            let start = *wall_start.get_or_insert_with(Instant::now);
+            if first_pass && report.schedule_start.is_none() {
+                report.schedule_start = Some(start);
+            }
             let target = options.rate.map(|rate| {
                 let dt_s = (msg.log_time_ns - start_ns) as f64 * 1e-9 / rate;
-                wall_start + Duration::from_secs_f64(dt_s)
+                start + Duration::from_secs_f64(dt_s)
             });
             if let Some(target) = target {
                 wait_until(target);
@@ -618,8 +622,8 @@ pub fn replay(
             break 'passes;
         }
         // Wait for the end of the window before the next pass starts over.
-        if let Some(rate) = options.rate {
-            wait_until(wall_start + Duration::from_secs_f64(span_ns as f64 * 1e-9 / rate));
+        if let (Some(rate), Some(start)) = (options.rate, wall_start) {
+            wait_until(start + Duration::from_secs_f64(span_ns as f64 * 1e-9 / rate));
         }
     }
     for sink in sinks.iter_mut() {

@@ -1,7 +1,8 @@
 //! `sim_node run --rerun-save`: the quick-start protocol's live views land in an `.rrd` file that
 //! the pinned `rerun` CLI verifies, with the entity paths of docs/ICD.md, and they hold the same
-//! data as a replay of the run's own MCAP recording (one code path for live and replay: `rerun
-//! rrd compare`). Needs the `rerun` feature (scripts/test.sh builds with it) and Python 3.
+//! data as a replay of the run's own MCAP recording (one code path for live and replay; checked
+//! with `rerun rrd optimize` and `rerun rrd compare --unordered`). Needs the `rerun` feature
+//! (scripts/test.sh builds with it) and Python 3.
 #![cfg(feature = "rerun")]
 #![allow(clippy::unwrap_used)]
 
@@ -100,6 +101,16 @@ fn quick_start_live_rrd_verifies_and_matches_its_replay() {
     drop(logger);
     let (ok, text) = rrd(&["verify"], &[&replayed]);
     assert!(ok, "rerun rrd verify (replay): {text}");
-    let (same, diff) = rrd(&["compare"], &[&live, &replayed]);
+    // The SDK batches rows into chunks by wall time, so a slow live run and a fast replay chunk
+    // the same rows differently: compact both (`rrd optimize`) and compare the data, unordered.
+    let compact = |input: &Path, name: &str| {
+        let output = dir.join(name);
+        let out = Command::new(rerun_cli()).args(["rrd", "optimize"]).arg(input).output().unwrap();
+        assert!(out.status.success(), "rerun rrd optimize: {}", String::from_utf8_lossy(&out.stderr));
+        std::fs::write(&output, out.stdout).unwrap();
+        output
+    };
+    let (live_c, replayed_c) = (compact(&live, "live-compact.rrd"), compact(&replayed, "replay-compact.rrd"));
+    let (same, diff) = rrd(&["compare", "--unordered"], &[&live_c, &replayed_c]);
     assert!(same, "live and replayed .rrd differ:\n{}", &diff[..diff.len().min(4000)]);
 }

@@ -359,7 +359,7 @@ impl RerunLogger {
             TopicKey::CellGrains => {
                 let Some(cloud) = dec::<s::PointCloud2>(cdr) else { return Ok(false) };
                 self.grains_frames += 1;
-                if (self.grains_frames - 1) % u64::from(self.options.grains_every) != 0 {
+                if !(self.grains_frames - 1).is_multiple_of(u64::from(self.options.grains_every)) {
                     return Ok(false);
                 }
                 let field = |n: &str| cloud.f32_field(n);

@@ -824,11 +824,13 @@ fn catalogue_lists_every_icd_topic() {
     let catalogue = Catalogue::default();
     assert_eq!(catalogue.namespace(), "/spacegrains");
     let entries = catalogue.entries();
-    assert_eq!(entries.len(), 1 + 3 * 2 + 3 * 6 + 2 * 2 + 8);
+    // clock, cell/grains, 3 per piston, 3 per wall, 2 per camera, 8 others.
+    assert_eq!(entries.len(), 1 + 1 + 3 * 2 + 3 * 6 + 2 * 2 + 8);
     let names: std::collections::BTreeSet<&str> = entries.iter().map(|e| e.name.as_str()).collect();
     assert_eq!(names.len(), entries.len(), "names are unique");
     for expected in [
         "/clock",
+        "/spacegrains/cell/grains",
         "/diagnostics",
         "/spacegrains/piston/bottom/accel",
         "/spacegrains/piston/top/accel/samples",

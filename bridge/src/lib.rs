@@ -9,6 +9,8 @@
 //! | `dds` | ROS 2 over DDS: `DdsTransport`, `DdsListener` (feature `dds`) |
 //! | [`rmw_zenoh`] | rmw_zenoh's key expressions, liveliness tokens and attachment (always built) |
 //! | `zenoh` | the Zenoh transport and listener (cargo feature `zenoh`) |
+//! | `rerun_sink` (feature `rerun`) | logs the same messages to a Rerun viewer or `.rrd` file |
+//! | [`replay`] | reads MCAP recordings (damaged ones too) and replays them onto the bus, into a new MCAP file or into Rerun |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
 
@@ -20,6 +22,9 @@ pub mod dds;
 pub mod error;
 pub mod record;
 pub mod record_cmd;
+pub mod replay;
+#[cfg(feature = "rerun")]
+pub mod rerun_sink;
 pub mod rmw_zenoh;
 #[cfg(feature = "zenoh")]
 pub mod zenoh;

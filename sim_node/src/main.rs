@@ -59,6 +59,12 @@ enum Command {
         engine: Option<EngineKind>,
         #[command(flatten)]
         bus: BusArgs,
+        /// Stop at this simulated time (s) instead of the protocol's end (short runs, e.g. the
+        /// reference recordings); the checks are evaluated on what ran.
+        #[arg(long, value_name = "T_S", value_parser = parse_until)]
+        until: Option<f64>,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
     /// Parse and validate a protocol without running it.
     Check {
@@ -107,6 +113,104 @@ fn parse_pace(s: &str) -> Result<Pace, String> {
     }
 }
 
+/// Live views in Rerun (needs the `rerun` feature). They get what the recording gets; the
+/// decimation options thin only what the viewer gets.
+#[derive(clap::Args, Debug)]
+struct RerunArgs {
+    /// Save the views into an .rrd file as the run goes.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun_save: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy, or HOST:PORT).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    rerun_connect: Option<String>,
+    /// Viewer decimation: show every k-th grains frame.
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    rerun_grains_every: u32,
+    /// Viewer decimation: at most this many camera images per second and camera (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_image_hz: f64,
+    /// Viewer decimation: at most this many points per second on each plot (0: all).
+    #[arg(long, default_value_t = 0.0, value_name = "HZ")]
+    rerun_scalar_hz: f64,
+}
+
+#[cfg(feature = "rerun")]
+mod rerun_tap {
+    //! The Rerun logger as a [`MessageTap`] of the recording.
+    use std::collections::BTreeMap;
+
+    use anyhow::Result;
+    use bridge::rerun_sink::{RerunLogger, RerunOptions, RerunTarget};
+    use msgs::catalogue::Catalogue;
+    use sim_node::record::MessageTap;
+
+    use super::RerunArgs;
+
+    struct Tap(RerunLogger);
+
+    impl MessageTap for Tap {
+        fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<()> {
+            Ok(self.0.metadata(name, values)?)
+        }
+        fn message(&mut self, topic: &str, t_ns: u64, cdr: &[u8]) -> Result<()> {
+            Ok(self.0.message(topic, t_ns as i64, cdr)?)
+        }
+        fn finish(&mut self) -> Result<()> {
+            Ok(self.0.flush()?)
+        }
+    }
+
+    /// The taps asked for on the command line.
+    pub fn open(args: &RerunArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn MessageTap>>> {
+        let options = RerunOptions {
+            grains_every: args.rerun_grains_every,
+            image_rate_hz: args.rerun_image_hz,
+            scalar_rate_hz: args.rerun_scalar_hz,
+            ..RerunOptions::default()
+        };
+        let mut taps: Vec<Box<dyn MessageTap>> = Vec::new();
+        if let Some(path) = &args.rerun_save {
+            taps.push(Box::new(Tap(RerunLogger::new(
+                &RerunTarget::Save(path.clone()),
+                catalogue,
+                options.clone(),
+            )?)));
+        }
+        if let Some(addr) = &args.rerun_connect {
+            taps.push(Box::new(Tap(RerunLogger::new(
+                &RerunTarget::connect(Some(addr)),
+                catalogue,
+                options,
+            )?)));
+        }
+        Ok(taps)
+    }
+}
+
+#[cfg(not(feature = "rerun"))]
+mod rerun_tap {
+    use anyhow::{bail, Result};
+    use msgs::catalogue::Catalogue;
+    use sim_node::record::MessageTap;
+
+    use super::RerunArgs;
+
+    /// Without the `rerun` feature: an error if a Rerun option was given.
+    pub fn open(args: &RerunArgs, _catalogue: &Catalogue) -> Result<Vec<Box<dyn MessageTap>>> {
+        if args.rerun_save.is_some() || args.rerun_connect.is_some() {
+            bail!("this sim_node was built without the `rerun` feature (cargo build -p sim_node --features rerun)");
+        }
+        Ok(Vec::new())
+    }
+}
+
+fn parse_until(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 => Ok(t),
+        _ => Err(format!("--until {s:?}: expected a simulated time in seconds > 0")),
+    }
+}
+
 fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
     match s {
         "paper" => Ok(Fidelity::Paper),
@@ -134,8 +238,8 @@ fn main() {
         },
         Command::Validate(args) => study::validate(args),
         Command::Sweep(cmd) => study::sweep(cmd),
-        Command::Run { protocol, out, seed, fidelity, threads, engine, bus } => {
-            match run(protocol, out, seed, fidelity, threads, engine, bus) {
+        Command::Run { protocol, out, seed, fidelity, threads, engine, bus, until, rerun } => {
+            match run(protocol, out, seed, fidelity, threads, engine, bus, until, &rerun) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -147,6 +251,7 @@ fn main() {
     std::process::exit(code);
 }
 
+#[allow(clippy::too_many_arguments)] // one per `run` option group
 fn run(
     path: PathBuf,
     out: PathBuf,
@@ -155,6 +260,8 @@ fn run(
     threads: usize,
     engine_kind: Option<EngineKind>,
     bus: BusArgs,
+    until: Option<f64>,
+    rerun: &RerunArgs,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
     let on_bus = bus.ros2 || bus.zenoh.is_some();
@@ -186,6 +293,7 @@ fn run(
     icfg.force.walls = rec.force_sensor_walls.iter().map(|w| w.name()).collect();
     icfg.rates.science_hz = if rec.science { rec.science_rate_hz } else { 0.0 };
     icfg.rates.drive_state_hz = if rec.drive_state { rec.drive_state_rate_hz } else { 0.0 };
+    icfg.rates.grains_hz = if rec.grains { rec.grains_rate_hz } else { 0.0 };
 
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
@@ -200,6 +308,7 @@ fn run(
     // Register the topics that have a source in this run (walls with a sensor, cameras if on).
     let sensor_walls: Vec<String> = icfg.force.walls.clone();
     let cameras_on = icfg.cameras.is_some();
+    let grains_on = icfg.rates.grains_hz > 0.0;
     let keys: Vec<_> = catalogue
         .by_direction(Direction::Published)
         .map(|s| s.key)
@@ -208,6 +317,7 @@ fn run(
                 sensor_walls.iter().any(|n| n == w.as_str())
             }
             TopicKey::CameraImage(_) | TopicKey::CameraInfo(_) => cameras_on,
+            TopicKey::CellGrains => grains_on,
             _ => true,
         })
         // Commands received from the bus are recorded too.
@@ -218,8 +328,11 @@ fn run(
         ..bridge::RecorderOptions::default()
     };
     let transports = sim_node_bus::open_transports(&bus, &catalogue)?;
-    let mut sink =
-        Fanout::new(McapSink::create(&mcap_path, catalogue.clone(), &keys, options)?, transports, catalogue);
+    let mut mcap = McapSink::create(&mcap_path, catalogue.clone(), &keys, options)?;
+    for tap in rerun_tap::open(rerun, &catalogue)? {
+        mcap.add_tap(tap);
+    }
+    let mut sink = Fanout::new(mcap, transports, catalogue);
     let mut meta = BTreeMap::new();
     meta.insert("protocol".into(), proto.name().to_string());
     meta.insert("protocol_file".into(), path.display().to_string());
@@ -227,6 +340,13 @@ fn run(
     meta.insert("engine".into(), kind.name().into());
     meta.insert("fidelity".into(), fid.into());
     meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
+    // The cell's fixed dimensions, for 3-D views of the recording (docs/ICD.md).
+    let cell = &cfg.cell;
+    meta.insert("cell_width_x_m".into(), cell.width_x_m.to_string());
+    meta.insert("cell_width_y_m".into(), cell.width_y_m.to_string());
+    meta.insert("cell_vessel_height_m".into(), cell.vessel_height_m.to_string());
+    meta.insert("cell_piston_gap_m".into(), cell.piston_gap_m.to_string());
+    meta.insert("cell_motion".into(), format!("{:?}", cell.motion));
     meta.insert("pace".into(), pace.name().into());
     sink.mcap.metadata("spacegrains", meta)?;
     if on_bus && bus.bus_wait_s > 0.0 {
@@ -242,7 +362,7 @@ fn run(
         // A second Ctrl-C while finishing falls back to the default handler's behaviour.
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
-    let duration = proto.duration_s();
+    let duration = until.map_or(proto.duration_s(), |t| t.min(proto.duration_s()));
     let grains = cfg.grain_count();
     let t_wall = Instant::now();
     let bar = ProgressBar::new(1000);

@@ -223,6 +223,13 @@ fn decode(schema: &str, data: &[u8]) -> Result<Option<i64>, String> {
             Some(m.header.stamp.as_nanos())
         }
         "sensor_msgs/msg/CameraInfo" => Some(dec::<s::CameraInfo>(data)?.header.stamp.as_nanos()),
+        "sensor_msgs/msg/PointCloud2" => {
+            let m = dec::<s::PointCloud2>(data)?;
+            if m.data.len() != (m.row_step as usize) * (m.height as usize) || m.f32_field("vz").is_none() {
+                return Err(format!("point cloud of {} bytes does not match its layout", m.data.len()));
+            }
+            Some(m.header.stamp.as_nanos())
+        }
         "geometry_msgs/msg/WrenchStamped" => Some(dec::<g::WrenchStamped>(data)?.header.stamp.as_nanos()),
         "geometry_msgs/msg/AccelStamped" => Some(dec::<g::AccelStamped>(data)?.header.stamp.as_nanos()),
         "diagnostic_msgs/msg/DiagnosticArray" => {
@@ -333,6 +340,12 @@ fn linear_read(bytes: &[u8]) -> LinearRead {
             Record::Chunk { header, data } => {
                 out.chunks += 1;
                 let chunk_no = out.chunks;
+                if let Err(e) = chunk_crc(&header, &data) {
+                    // A damaged chunk is reported, not parsed: its garbage lengths could make the
+                    // record reader allocate without bound.
+                    out.problems.push(format!("chunk {chunk_no}: {e}"));
+                    continue;
+                }
                 match ChunkReader::new(header, &data) {
                     Err(e) => out.problems.push(format!("chunk {chunk_no} does not open: {e}")),
                     Ok(inner) => {
@@ -362,6 +375,28 @@ fn linear_read(bytes: &[u8]) -> LinearRead {
         }
     }
     out
+}
+
+/// Decompresses a chunk and checks its CRC (when it has one).
+fn chunk_crc(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<(), String> {
+    if header.uncompressed_crc == 0 {
+        return Ok(());
+    }
+    let size = usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX);
+    if size > 512 << 20 {
+        return Err(format!("uncompressed size {size} is implausible"));
+    }
+    let raw = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?,
+        other => return Err(format!("unknown compression {other:?}")),
+    };
+    let crc = crc32fast::hash(&raw);
+    if crc == header.uncompressed_crc {
+        Ok(())
+    } else {
+        Err(format!("CRC {crc:08x}, header says {:08x}", header.uncompressed_crc))
+    }
 }
 
 /// Messages the crate's `MessageStream` (chunk CRCs validated) yields before it stops, and its
@@ -494,7 +529,7 @@ fn assert_check_mcap_ok(file: &Path, topics: &[String]) -> String {
 
 /// Topics of a run with the default force-sensor walls (bottom, top, x_minus), cameras as given.
 fn expected_topics(cameras: bool) -> Vec<String> {
-    let mut t = vec!["/clock".to_string()];
+    let mut t = vec!["/clock".to_string(), "/spacegrains/cell/grains".to_string()];
     for p in ["bottom", "top"] {
         for s in ["accel", "accel/samples", "state"] {
             t.push(format!("/spacegrains/piston/{p}/{s}"));

@@ -1,0 +1,279 @@
+//! The twin on Zenoh (rmw_zenoh convention), end to end: `sim_node run --zenoh` checked against
+//! an implementation nobody here wrote (PyPI `eclipse-zenoh` with `rosbags`' CDR, driven by
+//! `scripts/zenoh_twin.py`) and against its own recording (`bridge record`'s Zenoh listener).
+//!
+//! Network safety: every test re-executes itself through `scripts/netns.sh`, i.e. inside a
+//! private network namespace with only the loopback interface, and checks that it is there
+//! before anything opens a session (docs/network-safety.md). Multicast scouting is off and
+//! every endpoint is on 127.0.0.1. With two peers on loopback and no scouting one listens and
+//! the other connects: here the twin listens (tcp/127.0.0.1:7448) for the Python client, and
+//! connects to the recorder, which listens first.
+//!
+//! Needs: root (for `unshare -n`), Python 3 (the test creates `./.venv` with
+//! `scripts/setup-python.sh` if eclipse-zenoh or rosbags is missing).
+#![cfg(feature = "zenoh")]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
+const MARK: &str = "SPACEGRAINS_IN_NETNS";
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// Network interfaces this process sees (`/proc/self/net/dev` is per network namespace).
+fn interfaces() -> Vec<String> {
+    let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap();
+    dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(|s| s.trim().to_string()).collect()
+}
+
+/// Outside the namespace: prepares the Python venv (in the host namespace: it may download the
+/// pinned packages), runs this very test again through `scripts/netns.sh` and returns false
+/// (the caller returns). Inside: checks that only `lo` exists and returns true.
+fn in_netns(test: &str) -> bool {
+    if std::env::var_os(MARK).is_some() {
+        assert_eq!(interfaces(), vec!["lo".to_string()], "not in a loopback-only network namespace");
+        return true;
+    }
+    venv_python();
+    let exe = std::env::current_exe().unwrap();
+    let status = Command::new(repo_root().join("scripts/netns.sh"))
+        .arg("env")
+        .arg(format!("{MARK}=1"))
+        .arg(exe)
+        .args([test, "--exact", "--nocapture", "--test-threads=1"])
+        .status()
+        .expect("running scripts/netns.sh");
+    assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");
+    false
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("zenoh_interop")
+        .join(format!("{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `.venv/bin/python` able to import zenoh and rosbags (runs scripts/setup-python.sh if not).
+fn venv_python() -> PathBuf {
+    let root = repo_root();
+    let python = root.join(".venv/bin/python");
+    let ok = |p: &Path| {
+        Command::new(p)
+            .args(["-c", "import zenoh, zenoh.ext, rosbags.typesys"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !ok(&python) {
+        assert!(std::env::var_os(MARK).is_none(), "no usable .venv inside the namespace");
+        let o = Command::new("bash").arg(root.join("scripts/setup-python.sh")).output().unwrap();
+        assert!(o.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(ok(&python), "{} cannot import zenoh and rosbags", python.display());
+    }
+    python
+}
+
+fn wait_timeout(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn protocol(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols").join(name)
+}
+
+fn sim_node(proto: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(SIM_NODE);
+    c.arg("run").arg(proto).arg("--out").arg(out).args(extra);
+    c
+}
+
+fn report(out: &Path, stem: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join(format!("{stem}.json"))).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Messages per topic, from an MCAP file's summary statistics.
+fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("the recording has a summary");
+    let stats = summary.stats.expect("the summary has statistics");
+    stats.channel_message_counts.iter().map(|(id, n)| (summary.channels[id].topic.clone(), *n)).collect()
+}
+
+/// Telemetry: everything the twin publishes on its own schedule (not the command echo).
+fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
+    counts
+        .iter()
+        .filter(|(t, _)| !t.ends_with("/drive/ack") && !t.ends_with("/drive/command"))
+        .map(|(t, n)| (t.clone(), *n))
+        .collect()
+}
+
+/// A loopback-only Zenoh peer configuration in `dir`.
+fn peer_config(dir: &Path, name: &str, listen: u16, connect: &[u16]) -> PathBuf {
+    let connect: Vec<String> = connect.iter().map(|p| format!("\"tcp/127.0.0.1:{p}\"")).collect();
+    let path = dir.join(format!("{name}.json5"));
+    std::fs::write(
+        &path,
+        format!(
+            "{{ mode: \"peer\", listen: {{ endpoints: [\"tcp/127.0.0.1:{listen}\"] }}, \
+             connect: {{ endpoints: [{}] }}, scouting: {{ multicast: {{ enabled: false }} }} }}\n",
+            connect.join(", ")
+        ),
+    )
+    .unwrap();
+    path
+}
+
+const FLOOD_S: f64 = 1.0;
+const FLOOD_RATE_HZ: u64 = 5000;
+const LATENCY_COMMANDS: u64 = 20;
+
+/// A Python Zenoh client finds the twin from its liveliness tokens, receives its accelerometer,
+/// force, camera and clock topics and decodes them with rosbags; a drive command is
+/// acknowledged and drive/state (a late-joining advanced subscriber) follows; bad commands
+/// (NaN, out of range, unknown piston, infinite frequency, malformed CDR) are rejected with a
+/// reason; the SetDrive queryable answers a valid and an invalid request; a 1 s flood at
+/// 5 000 commands/s is answered command by command. The twin keeps running and loses no
+/// telemetry in its own recording: every telemetry topic has exactly the messages of the same
+/// protocol run without a bus.
+#[test]
+fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
+    if !in_netns("python_zenoh_client_reads_the_twin_and_commands_the_drive") {
+        return;
+    }
+    let python = venv_python();
+    let proto = protocol("zenoh-interop.toml");
+    let out_bus = temp_dir("bus");
+    let config = repo_root().join("config/zenoh-peer-loopback.json5");
+    let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "max"])
+        .args(["--bus-wait-s", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let py = Command::new(&python)
+        .arg(repo_root().join("scripts/zenoh_twin.py"))
+        .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "90"])
+        .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &FLOOD_RATE_HZ.to_string()])
+        .args(["--latency-commands", &LATENCY_COMMANDS.to_string()])
+        .output()
+        .unwrap();
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --zenoh");
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    eprintln!("{py_err}");
+    assert!(py.status.success(), "zenoh_twin.py failed ({:?}):\n{py_out}\n{py_err}", py.status);
+    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["ok"], true);
+    let flood_n = (FLOOD_S * FLOOD_RATE_HZ as f64) as u64;
+    assert_eq!(summary["flood"]["answered"], flood_n, "{summary}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+
+    let rep = report(&out_bus, "zenoh-interop");
+    let z = &rep["transports"]["zenoh"];
+    let offered = z["offered"].as_u64().unwrap();
+    assert_eq!(offered, z["sent"].as_u64().unwrap() + z["dropped"].as_u64().unwrap(), "{z}");
+    assert_eq!(z["discarded"], 0, "{z}");
+    // Flood + latency + 1 valid + 4 bad + 1 malformed on the command key, 2 service queries.
+    let on_topic = flood_n + LATENCY_COMMANDS + 6;
+    assert_eq!(z["received"].as_u64().unwrap(), on_topic + 2, "{z}");
+    assert_eq!(rep["pacing"]["commands_received"], on_topic + 2);
+    assert_eq!(rep["pacing"]["commands_rejected"], flood_n / 10 + 4 + 1 + 1);
+
+    let bus_counts = mcap_counts(&out_bus.join("zenoh-interop.mcap"));
+    // Every command recorded on drive/command except the malformed one (no valid payload to
+    // record), service requests included.
+    assert_eq!(bus_counts["/spacegrains/drive/command"], on_topic - 1 + 2);
+
+    // The same protocol without a bus: the same telemetry, message for message.
+    let out_ref = temp_dir("ref");
+    let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let ref_counts = mcap_counts(&out_ref.join("zenoh-interop.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/ack"], on_topic + 2 + ref_counts["/spacegrains/drive/ack"]);
+    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
+}
+
+/// `bridge record`'s Zenoh listener, recording a twin on Zenoh, has the twin's topics and
+/// message counts. The recorder listens (tcp/127.0.0.1:7449) before the twin starts; the twin
+/// connects to it and waits its second of discovery before the first step.
+#[test]
+fn bridge_record_over_zenoh_hears_what_the_twin_records() {
+    if !in_netns("bridge_record_over_zenoh_hears_what_the_twin_records") {
+        return;
+    }
+    let out = temp_dir("record");
+    let heard = out.join("heard.mcap");
+    let recorder_cfg = peer_config(&out, "recorder", 7449, &[]);
+    let twin_cfg = peer_config(&out, "twin", 7448, &[7449]);
+    let catalogue = msgs::catalogue::Catalogue::default();
+    let cfg = bridge::BusConfig::from_env("recorder_under_test", "/spacegrains").unwrap();
+    let mut listeners: Vec<Box<dyn bridge::Listener>> =
+        vec![Box::new(bridge::zenoh::ZenohListener::open(&cfg, &recorder_cfg, &catalogue).unwrap())];
+    let stop = AtomicBool::new(false);
+    let proto = protocol("e2e-all-streams.toml");
+    let (rec, sim_status) = std::thread::scope(|s| {
+        let recorder = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn_scoped(s, || bridge::record_cmd::record(&mut listeners, &catalogue, &heard, None, &stop))
+            .unwrap();
+        let mut sim = sim_node(&proto, &out, &["--zenoh", twin_cfg.to_str().unwrap(), "--pace", "max"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let st = wait_timeout(&mut sim, Duration::from_secs(180), "sim_node run --zenoh");
+        // Let the last samples arrive, then finish the file.
+        std::thread::sleep(Duration::from_secs(1));
+        stop.store(true, Ordering::SeqCst);
+        (recorder.join().unwrap(), st)
+    });
+    assert!(sim_status.success(), "{sim_status:?}");
+    let rec = rec.unwrap();
+    let twin = mcap_counts(&out.join("e2e-all-streams.mcap"));
+    let got = mcap_counts(&heard);
+    assert_eq!(rec.counts, got);
+    let rep = report(&out, "e2e-all-streams");
+    let z = &rep["transports"]["zenoh"];
+    eprintln!("twin's zenoh counters: {z}; recorder discarded {:?}", rec.discarded);
+    assert_eq!(got.keys().collect::<Vec<_>>(), twin.keys().collect::<Vec<_>>(), "the same topics");
+    // Counted losses: the twin's bounded publish buffer (`dropped`) and the recorder's bounded
+    // incoming buffer (`discarded`). Zenoh's own *drop* congestion control (rmw_zenoh's choice
+    // for KEEP_LAST topics) may also lose a message towards a slow subscriber, which nobody can
+    // count: at most 1 % of the messages in all, none ever invented.
+    let counted = z["dropped"].as_u64().unwrap() + rec.discarded["zenoh"];
+    let mut missing = 0;
+    for (topic, n) in &twin {
+        let h = got[topic];
+        assert!(h <= *n, "{topic}: heard {h} > recorded {n}");
+        missing += n - h;
+    }
+    let total: u64 = twin.values().sum();
+    eprintln!(
+        "bridge record over zenoh: {} of {total} messages heard, {missing} missing ({counted} counted)",
+        total - missing
+    );
+    assert!(missing >= counted, "{missing} missing but {counted} counted as lost");
+    assert!(missing * 100 <= total, "{missing} of {total} messages missing:\n{got:?}\n{twin:?}");
+}

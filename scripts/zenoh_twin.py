@@ -21,7 +21,9 @@ Run it inside the loopback-only namespace (scripts/netns.sh) while the twin runs
 6. optionally (--latency-commands N) sends N valid commands one at a time and times each
    command -> drive/ack (the ack's arrival, taken in the subscriber callback);
 7. optionally (--flood-s S --flood-rate R) puts R commands per second for S seconds (every
-   tenth invalid) and checks that every one is answered with the right verdict.
+   tenth invalid) and checks that every one is answered with the right verdict;
+8. optionally (--count-all) counts every message on `**` and its payload bytes from the start
+   until the twin has been quiet for 2 s (throughput as the client receives it).
 
 Prints one JSON summary line on stdout; exit code 0 when every check held, 1 otherwise.
 """
@@ -124,6 +126,8 @@ def main():
     ap.add_argument("--latency-commands", type=int, default=0)
     ap.add_argument("--flood-s", type=float, default=0.0)
     ap.add_argument("--flood-rate", type=float, default=10000.0)
+    ap.add_argument("--count-all", action="store_true",
+                    help="count every message on '**' (and its bytes) until the twin is quiet for 2 s")
     args = ap.parse_args()
     ns = args.namespace.rstrip("/")
     checks = Checks()
@@ -187,13 +191,29 @@ def main():
             ack_times.setdefault(a.id, now)
 
     subs = []
+    everything = {"messages": 0, "bytes": 0, "first": None, "last": None}
+
+    command_key = keys[("MS", f"{ns}/drive/command")]
+
+    def on_any(sample):
+        now = time.monotonic()
+        if str(sample.key_expr) == command_key:
+            return  # this client's own commands, delivered locally
+        n = len(sample.payload)
+        with lock:
+            everything["messages"] += 1
+            everything["bytes"] += n
+            everything["first"] = everything["first"] or now
+            everything["last"] = now
+
+    if args.count_all:
+        subs.append(session.declare_subscriber("**", on_any))
     for which in ("clock", "accel", "force", "image"):
         subs.append(session.declare_subscriber(keys[("MP", names[which])], on_topic(which)))
     subs.append(session.declare_subscriber(keys[("MP", names["ack"])], on_ack))
     subs.append(zenoh.ext.declare_advanced_subscriber(
         session, keys[("MP", names["state"])], on_topic("state"),
         history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)))
-    command_key = keys[("MS", f"{ns}/drive/command")]
     service_key = keys[("SS", f"{ns}/drive/set")]
     gid = bytes(range(0x40, 0x50))
     seq = [0]
@@ -357,6 +377,16 @@ def main():
         checks.check("flood: every command answered, each bad one rejected with a reason",
                      len(answered) == n and not wrong and not no_reason, json.dumps(flood))
 
+    counted = None
+    if args.count_all:
+        while time.monotonic() < deadline:
+            with lock:
+                if everything["last"] is not None and time.monotonic() - everything["last"] > 2.0:
+                    break
+            time.sleep(0.1)
+        with lock:
+            span = (everything["last"] or 0) - (everything["first"] or 0)
+            counted = {"messages": everything["messages"], "bytes": everything["bytes"], "span_s": round(span, 3)}
     with lock:
         checks.check("every message decoded", not decode_errors, f"{decode_errors[:3]}")
         received = {k: len(v) for k, v in got.items()}
@@ -373,6 +403,7 @@ def main():
         "service": service,
         "flood": flood,
         "latency_ms": latencies_ms,
+        "count_all": counted,
     }
     print(json.dumps(summary, default=str))
     return 0 if summary["ok"] else 1

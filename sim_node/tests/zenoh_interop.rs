@@ -167,7 +167,7 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
     let out_bus = temp_dir("bus");
     let config = repo_root().join("config/zenoh-peer-loopback.json5");
     let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "max"])
-        .args(["--bus-wait-s", "2"])
+        .args(["--bus-wait-s", "5"]) // time for the Python client to start and connect
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -216,14 +216,21 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
 }
 
 /// `bridge record`'s Zenoh listener, recording a twin on Zenoh, has the twin's topics and
-/// message counts. The recorder listens (tcp/127.0.0.1:7449) before the twin starts; the twin
-/// connects to it and waits its second of discovery before the first step.
+/// message counts: with every stream on (e2e-all-streams: six force walls, small cameras) and
+/// with quick-start's full-size cameras (256x512 at 100 frames/s, 30 MB per simulated second).
+/// The recorder listens (tcp/127.0.0.1:7449) before the twin starts; the twin connects to it
+/// and waits its second of discovery before the first step.
 #[test]
 fn bridge_record_over_zenoh_hears_what_the_twin_records() {
     if !in_netns("bridge_record_over_zenoh_hears_what_the_twin_records") {
         return;
     }
-    let out = temp_dir("record");
+    record_over_zenoh(&protocol("e2e-all-streams.toml"), "e2e-all-streams");
+    record_over_zenoh(&repo_root().join("recordings/protocols/quick-start.toml"), "quick-start");
+}
+
+fn record_over_zenoh(proto: &Path, stem: &str) {
+    let out = temp_dir(&format!("record-{stem}"));
     let heard = out.join("heard.mcap");
     let recorder_cfg = peer_config(&out, "recorder", 7449, &[]);
     let twin_cfg = peer_config(&out, "twin", 7448, &[7449]);
@@ -232,32 +239,33 @@ fn bridge_record_over_zenoh_hears_what_the_twin_records() {
     let mut listeners: Vec<Box<dyn bridge::Listener>> =
         vec![Box::new(bridge::zenoh::ZenohListener::open(&cfg, &recorder_cfg, &catalogue).unwrap())];
     let stop = AtomicBool::new(false);
-    let proto = protocol("e2e-all-streams.toml");
     let (rec, sim_status) = std::thread::scope(|s| {
         let recorder = std::thread::Builder::new()
             .name("recorder".into())
             .spawn_scoped(s, || bridge::record_cmd::record(&mut listeners, &catalogue, &heard, None, &stop))
             .unwrap();
-        let mut sim = sim_node(&proto, &out, &["--zenoh", twin_cfg.to_str().unwrap(), "--pace", "max"])
+        let mut sim = sim_node(proto, &out, &["--zenoh", twin_cfg.to_str().unwrap(), "--pace", "max"])
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let st = wait_timeout(&mut sim, Duration::from_secs(180), "sim_node run --zenoh");
+        let st = wait_timeout(&mut sim, Duration::from_secs(300), "sim_node run --zenoh");
         // Let the last samples arrive, then finish the file.
         std::thread::sleep(Duration::from_secs(1));
         stop.store(true, Ordering::SeqCst);
         (recorder.join().unwrap(), st)
     });
-    assert!(sim_status.success(), "{sim_status:?}");
+    // The recorder's session closes here, before the next twin runs.
+    drop(listeners);
+    assert!(sim_status.success(), "{stem}: {sim_status:?}");
     let rec = rec.unwrap();
-    let twin = mcap_counts(&out.join("e2e-all-streams.mcap"));
+    let twin = mcap_counts(&out.join(format!("{stem}.mcap")));
     let got = mcap_counts(&heard);
     assert_eq!(rec.counts, got);
-    let rep = report(&out, "e2e-all-streams");
+    let rep = report(&out, stem);
     let z = &rep["transports"]["zenoh"];
-    eprintln!("twin's zenoh counters: {z}; recorder discarded {:?}", rec.discarded);
-    assert_eq!(got.keys().collect::<Vec<_>>(), twin.keys().collect::<Vec<_>>(), "the same topics");
+    eprintln!("{stem}: twin's zenoh counters: {z}; recorder discarded {:?}", rec.discarded);
+    assert_eq!(got.keys().collect::<Vec<_>>(), twin.keys().collect::<Vec<_>>(), "{stem}: the same topics");
     // Counted losses: the twin's bounded publish buffer (`dropped`) and the recorder's bounded
     // incoming buffer (`discarded`). Zenoh's own *drop* congestion control (rmw_zenoh's choice
     // for KEEP_LAST topics) may also lose a message towards a slow subscriber, which nobody can
@@ -266,14 +274,14 @@ fn bridge_record_over_zenoh_hears_what_the_twin_records() {
     let mut missing = 0;
     for (topic, n) in &twin {
         let h = got[topic];
-        assert!(h <= *n, "{topic}: heard {h} > recorded {n}");
+        assert!(h <= *n, "{stem}: {topic}: heard {h} > recorded {n}");
         missing += n - h;
     }
     let total: u64 = twin.values().sum();
     eprintln!(
-        "bridge record over zenoh: {} of {total} messages heard, {missing} missing ({counted} counted)",
+        "{stem}: bridge record over zenoh: {} of {total} messages heard, {missing} missing ({counted} counted)",
         total - missing
     );
-    assert!(missing >= counted, "{missing} missing but {counted} counted as lost");
-    assert!(missing * 100 <= total, "{missing} of {total} messages missing:\n{got:?}\n{twin:?}");
+    assert!(missing >= counted, "{stem}: {missing} missing but {counted} counted as lost");
+    assert!(missing * 100 <= total, "{stem}: {missing} of {total} messages missing:\n{got:?}\n{twin:?}");
 }

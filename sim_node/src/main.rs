@@ -215,6 +215,9 @@ fn run(
         .collect();
     let options = bridge::RecorderOptions {
         chunk_size_bytes: u64::from(rec.chunk_size_kib.max(1)) * 1024,
+        // zstd's fastest level: the camera frames dominate the bytes and level 3 cost about a
+        // quarter of the run's CPU time (docs/decisions/0005-event-driven-engine.md).
+        zstd_level: sim_node::record::ZSTD_LEVEL,
         ..bridge::RecorderOptions::default()
     };
     let transports = sim_node_bus::open_transports(&bus, &catalogue)?;

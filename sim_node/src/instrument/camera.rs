@@ -482,13 +482,21 @@ pub struct Renderer {
     depth: Vec<f32>,
     /// Motion-blur accumulator.
     accum: Vec<f32>,
+    /// Grains in drawing order: (depth of the nearest surface point, index), nearest first.
+    order: Vec<(f64, u32)>,
 }
 
 impl Renderer {
     /// A renderer for a validated `config`.
     pub fn new(config: CameraConfig) -> Result<Self, CameraError> {
         config.validate()?;
-        Ok(Renderer { config, intensity: Vec::new(), depth: Vec::new(), accum: Vec::new() })
+        Ok(Renderer {
+            config,
+            intensity: Vec::new(),
+            depth: Vec::new(),
+            accum: Vec::new(),
+            order: Vec::new(),
+        })
     }
 
     /// The camera settings.
@@ -544,12 +552,23 @@ impl Renderer {
         self.depth.resize(w * h, f32::INFINITY);
 
         self.draw_walls(&proj, scene);
+        // Nearest first (stable: equal depths keep index order), so that the grains behind
+        // are rejected by the depth test before any shading.
+        let mut order = std::mem::take(&mut self.order);
+        order.clear();
         for (index, (p, &r)) in scene.positions.iter().zip(scene.radii).enumerate() {
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite() && r.is_finite() && r > 0.0) {
+                self.order = order;
                 return Err(CameraError::InvalidGrain { index });
             }
-            self.draw_grain(&proj, p, r);
+            order.push((proj.depth_m(p) - r, index as u32));
         }
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for &(_, index) in &order {
+            let k = index as usize;
+            self.draw_grain(&proj, &scene.positions[k], scene.radii[k]);
+        }
+        self.order = order;
         self.draw_pistons(&proj, scene);
         Ok(proj)
     }
@@ -619,10 +638,16 @@ impl Renderer {
         let inv_r2 = 1.0 / (r * r);
         let (inv_fx, inv_fy) = (1.0 / proj.fx_px_per_m, 1.0 / proj.fy_px_per_m);
         let w = w as usize;
+        // Depth of the grain's nearest point: a pixel already at or nearer than it cannot
+        // change (the surface depth depth_c − r cos θ is never below it, also after rounding).
+        let near = (depth_c - r) as f32;
         for row in r0..=r1 {
             let dy = (row as f64 - v) * inv_fy;
             let base = row as usize * w;
             for col in c0..=c1 {
+                if near >= self.depth[base + col as usize] {
+                    continue;
+                }
                 let dx = (col as f64 - u) * inv_fx;
                 let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
                 if q < 0.0 {

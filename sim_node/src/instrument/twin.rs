@@ -414,6 +414,8 @@ pub struct Instrument {
     mark: u64,
     /// Reused buffer for the engine's wall impulses.
     impulses: Vec<Vector3<f64>>,
+    /// The cameras' renderer, kept for its buffers (None without cameras).
+    renderer: Option<camera::Renderer>,
 }
 
 impl std::fmt::Debug for Instrument {
@@ -504,6 +506,11 @@ impl Instrument {
             engine.set_gravity(g);
         }
         let r = cfg.rates;
+        let renderer = cfg
+            .cameras
+            .map(camera::Renderer::new)
+            .transpose()
+            .map_err(|e| InstrumentError::Config(format!("cameras: {e}")))?;
         Ok(Instrument {
             accel_imu: Schedule::new(a.imu_rate_hz, dt),
             accel_batch: Schedule::new(a.batch_rate_hz, dt),
@@ -529,6 +536,7 @@ impl Instrument {
             gravity_fn,
             mark: 0,
             impulses: Vec::new(),
+            renderer,
         })
     }
 
@@ -797,13 +805,13 @@ impl Instrument {
             Self::emit(sink, Output::Science(science::sample(&*self.engine)))?;
         }
         if self.camera.as_mut().is_some_and(|s| s.due(step)) {
-            if let Some(cam) = &self.cfg.cameras {
+            if let (Some(cam), Some(renderer)) = (&self.cfg.cameras, self.renderer.as_mut()) {
                 let (z_min, z_max) = self.engine.config().cell.z_extent_m();
                 let scene =
                     Scene::from_engine(self.engine.grains(), self.engine.walls(), &frame, z_min, z_max);
                 for view in [CameraView::A, CameraView::B] {
-                    let image = camera::render(cam, view, &scene)
-                        .map_err(|e| InstrumentError::Config(e.to_string()))?;
+                    let image =
+                        renderer.render(view, &scene).map_err(|e| InstrumentError::Config(e.to_string()))?;
                     let intrinsics = camera::intrinsics(cam, view, &scene)
                         .map_err(|e| InstrumentError::Config(e.to_string()))?;
                     Self::emit(

@@ -140,10 +140,13 @@ impl Grid {
     /// Calls `f` for every grain in the 27 cells around (and including) `c`.
     pub fn for_each_near(&self, c: [usize; 3], mut f: impl FnMut(u32)) {
         let range = |a: usize| c[a].saturating_sub(1)..=(c[a] + 1).min(self.n[a] - 1);
+        let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.n[0] - 1));
+        // Same order as x fastest, then y, then z: the three cells of a row are contiguous.
         for z in range(2) {
             for y in range(1) {
-                for x in range(0) {
-                    self.walk(self.index([x, y, z]), &mut f);
+                let row = (z * self.n[1] + y) * self.n[0];
+                for k in row + x0..=row + x1 {
+                    self.walk(k, &mut f);
                 }
             }
         }

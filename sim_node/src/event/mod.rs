@@ -111,6 +111,9 @@ pub struct EventEngine {
     /// Static grain data, and the free-fall-frame state X, V, ω, orientation at `t_loc`.
     g: Grains,
     t_loc: Vec<f64>,
+    /// Time at which each grain's stored orientation holds: it is brought forward only when
+    /// ω changes (a collision) or for a snapshot, not at every event.
+    t_rot: Vec<f64>,
     last_coll_s: Vec<f64>,
     last_partner: Vec<u32>,
     counter: Vec<u32>,
@@ -190,6 +193,7 @@ impl EventEngine {
             table,
             g,
             t_loc: vec![0.0; n],
+            t_rot: vec![0.0; n],
             last_coll_s: vec![f64::NEG_INFINITY; n],
             last_partner: vec![u32::MAX; n],
             counter: vec![0; n],
@@ -242,7 +246,7 @@ impl EventEngine {
         self.g.memory_bytes()
             + self.cal.len() * std::mem::size_of::<Event>()
             + self.grid.memory_bytes()
-            + self.g.len() * (8 + 8 + 4 + 4 + 4)
+            + self.g.len() * (8 + 8 + 8 + 4 + 4 + 4)
     }
 
     /// Linear momentum Σ m v in the lab frame now (kg·m/s).
@@ -275,17 +279,27 @@ impl EventEngine {
         self.dirty = false;
     }
 
-    /// Moves grain `i`'s stored state forward to `t` (free flight).
+    /// Moves grain `i`'s stored position forward to `t` (free flight); the orientation
+    /// follows in [`Self::advance_rotation`].
     #[inline]
     fn advance(&mut self, i: usize, t: f64) {
         let dt = t - self.t_loc[i];
         if dt != 0.0 {
             self.g.pos[i] += self.g.vel[i] * dt;
+            self.t_loc[i] = t;
+        }
+    }
+
+    /// Brings grain `i`'s orientation forward to `t` (before its ω changes).
+    #[inline]
+    fn advance_rotation(&mut self, i: usize, t: f64) {
+        let dt = t - self.t_rot[i];
+        if dt != 0.0 {
             let w = self.g.omega[i];
             if w != Vector3::zeros() {
                 self.g.orientation[i] = rotate(self.g.orientation[i], w * dt);
             }
-            self.t_loc[i] = t;
+            self.t_rot[i] = t;
         }
     }
 
@@ -438,6 +452,8 @@ impl EventEngine {
                     let j = j as usize;
                     self.advance(i, t);
                     self.advance(j, t);
+                    self.advance_rotation(i, t);
+                    self.advance_rotation(j, t);
                     self.collide_pair(i, j, t)?;
                     self.bump(i)?;
                     self.bump(j)?;
@@ -447,6 +463,7 @@ impl EventEngine {
                 }
                 EventKind::Wall(w) => {
                     self.advance(i, t);
+                    self.advance_rotation(i, t);
                     self.collide_wall(i, w, t)?;
                     self.bump(i)?;
                     self.predict(i);
@@ -592,8 +609,9 @@ impl EventEngine {
             let dt = t - self.t_loc[i];
             out.pos[i] = self.g.pos[i] + self.g.vel[i] * dt + d;
             out.vel[i] = self.g.vel[i] + u;
-            if dt != 0.0 && self.g.omega[i] != Vector3::zeros() {
-                out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt);
+            let dt_rot = t - self.t_rot[i];
+            if dt_rot != 0.0 && self.g.omega[i] != Vector3::zeros() {
+                out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt_rot);
             }
         }
         out

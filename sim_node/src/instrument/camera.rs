@@ -641,17 +641,25 @@ impl Renderer {
         // Depth of the grain's nearest point: a pixel already at or nearer than it cannot
         // change (the surface depth depth_c − r cos θ is never below it, also after rounding).
         let near = (depth_c - r) as f32;
+        let single = c0 == c1 && r0 == r1;
         for row in r0..=r1 {
             let dy = (row as f64 - v) * inv_fy;
             let base = row as usize * w;
-            for col in c0..=c1 {
+            // The disc's chord on this row, widened by 10⁻⁶ px: the test on q below decides.
+            let (mut a, mut b) = (c0, c1);
+            if !single {
+                let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
+                a = a.max((u - half_px).ceil() as i64);
+                b = b.min((u + half_px).floor() as i64);
+            }
+            for col in a..=b {
                 if near >= self.depth[base + col as usize] {
                     continue;
                 }
                 let dx = (col as f64 - u) * inv_fx;
                 let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
                 if q < 0.0 {
-                    if c0 != c1 || r0 != r1 {
+                    if !single {
                         continue;
                     }
                     q = 1.0;
@@ -685,8 +693,17 @@ impl Renderer {
 /// Scales reference-exposure levels by `gain`, rounds and saturates them to mono8.
 fn quantise(levels: &[f32], proj: &Projection, gain: f64) -> Frame {
     let gain = gain as f32;
-    let data = levels.iter().map(|&i| (i * gain).round().clamp(0.0, 255.0) as u8).collect();
+    let data = levels.iter().map(|&i| mono8(i * gain)).collect();
     Frame { width: proj.width_px, height: proj.height_px, data }
+}
+
+/// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) without the libm
+/// call: clamped first, truncated, and the exact fraction compared with ½.
+#[inline(always)]
+fn mono8(x: f32) -> u8 {
+    let c = x.clamp(0.0, 255.0);
+    let k = c as u8;
+    k + u8::from(c - f32::from(k) >= 0.5)
 }
 
 /// Grey level (reference exposure) of a grain surface whose normal makes angle θ with the view:
@@ -987,6 +1004,81 @@ mod tests {
         let per_frame_ms = t0.elapsed().as_secs_f64() * 1e3 / (2 * n) as f64;
         eprintln!("4000-grain frame: {per_frame_ms:.3} ms");
         assert!(per_frame_ms < 50.0, "{per_frame_ms} ms per frame");
+        Ok(())
+    }
+
+    /// The straightforward renderer: every grain in index order over its whole bounding box,
+    /// shaded, depth-tested, then `round().clamp()` to mono8.
+    fn reference_frame(r: &mut Renderer, view: CameraView, s: &Scene<'_>) -> Result<Vec<u8>, CameraError> {
+        let proj = Projection::for_scene(&r.config, view, s)?;
+        let (w, h) = (proj.width_px as usize, proj.height_px as usize);
+        r.intensity = vec![BACKGROUND_LEVEL as f32; w * h];
+        r.depth = vec![f32::INFINITY; w * h];
+        r.draw_walls(&proj, s);
+        for (p, &rad) in s.positions.iter().zip(s.radii) {
+            let (u, v) = proj.pixel_from_cell(p);
+            let (ru, rv) = (rad * proj.fx_px_per_m, rad * proj.fy_px_per_m);
+            let depth_c = proj.depth_m(p);
+            let (mut c0, mut c1) = ((u - ru).ceil() as i64, (u + ru).floor() as i64);
+            let (mut r0, mut r1) = ((v - rv).ceil() as i64, (v + rv).floor() as i64);
+            if c0 > c1 || r0 > r1 {
+                (c0, c1, r0, r1) = (u.round() as i64, u.round() as i64, v.round() as i64, v.round() as i64);
+            }
+            let single = c0 == c1 && r0 == r1;
+            for row in r0.max(0)..=r1.min(h as i64 - 1) {
+                for col in c0.max(0)..=c1.min(w as i64 - 1) {
+                    let dx = (col as f64 - u) / proj.fx_px_per_m;
+                    let dy = (row as f64 - v) / proj.fy_px_per_m;
+                    let mut q = 1.0 - (dx * dx + dy * dy) / (rad * rad);
+                    if q < 0.0 {
+                        if !single {
+                            continue;
+                        }
+                        q = 1.0;
+                    }
+                    let cos_theta = q.sqrt();
+                    let depth = (depth_c - rad * cos_theta) as f32;
+                    let k = row as usize * w + col as usize;
+                    if depth < r.depth[k] {
+                        r.depth[k] = depth;
+                        r.intensity[k] = grain_level(cos_theta) as f32;
+                    }
+                }
+            }
+        }
+        r.draw_pistons(&proj, s);
+        let gain = r.config.exposure_gain() as f32;
+        Ok(r.intensity.iter().map(|&i| (i * gain).round().clamp(0.0, 255.0) as u8).collect())
+    }
+
+    /// The fast path (nearest first, depth pre-test, chord spans, integer rounding) gives the
+    /// reference renderer's image: 3000 overlapping grains of mixed radii, both views, a
+    /// bright exposure that saturates, sub-pixel grains included.
+    #[test]
+    fn fast_renderer_matches_the_reference() -> Result<(), CameraError> {
+        let mut pos = Vec::new();
+        let mut radii = Vec::new();
+        let mut k = 0u64;
+        while pos.len() < 3000 {
+            k += 1;
+            let h = |s: u64| ((k.wrapping_mul(s) % 10_007) as f64 / 10_007.0) - 0.5;
+            pos.push(Vector3::new(0.028 * h(7919), 0.028 * h(104_729), 0.036 * h(1_299_709)));
+            radii.push(R * (0.05 + 1.5 * (h(15_485_863) + 0.5)));
+        }
+        let s = scene(&pos, &radii, &[]);
+        for gain_cfg in [
+            CameraConfig::default(),
+            CameraConfig { exposure_s: 2.0 * REFERENCE_EXPOSURE_S, ..CameraConfig::default() },
+        ] {
+            let mut fast = Renderer::new(gain_cfg)?;
+            let mut slow = Renderer::new(gain_cfg)?;
+            for view in CameraView::ALL {
+                let f = fast.render(view, &s)?;
+                let reference = reference_frame(&mut slow, view, &s)?;
+                let differ = f.data.iter().zip(&reference).filter(|(a, b)| a != b).count();
+                assert_eq!(differ, 0, "{view:?}: {differ} pixels differ");
+            }
+        }
         Ok(())
     }
 }

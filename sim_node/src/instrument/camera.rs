@@ -624,8 +624,8 @@ impl Renderer {
         let (u, v) = proj.pixel_from_cell(p);
         let (ru, rv) = (r * proj.fx_px_per_m, r * proj.fy_px_per_m);
         let depth_c = proj.depth_m(p);
-        let (mut c0, mut c1) = ((u - ru).ceil() as i64, (u + ru).floor() as i64);
-        let (mut r0, mut r1) = ((v - rv).ceil() as i64, (v + rv).floor() as i64);
+        let (mut c0, mut c1) = (ceil_i64(u - ru), floor_i64(u + ru));
+        let (mut r0, mut r1) = (ceil_i64(v - rv), floor_i64(v + rv));
         if c0 > c1 || r0 > r1 {
             // Smaller than a pixel and between pixel centres: light the nearest pixel so the grain
             // does not vanish.
@@ -649,8 +649,8 @@ impl Renderer {
             let (mut a, mut b) = (c0, c1);
             if !single {
                 let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
-                a = a.max((u - half_px).ceil() as i64);
-                b = b.min((u + half_px).floor() as i64);
+                a = a.max(ceil_i64(u - half_px));
+                b = b.min(floor_i64(u + half_px));
             }
             for col in a..=b {
                 if near >= self.depth[base + col as usize] {
@@ -695,6 +695,28 @@ fn quantise(levels: &[f32], proj: &Projection, gain: f64) -> Frame {
     let gain = gain as f32;
     let data = levels.iter().map(|&i| mono8(i * gain)).collect();
     Frame { width: proj.width_px, height: proj.height_px, data }
+}
+
+/// `x.floor() as i64` without the libm call (exact for |x| < 2⁶³; NaN → 0).
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// `x.ceil() as i64` without the libm call (exact for |x| < 2⁶³; NaN → 0).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) < x {
+        t + 1
+    } else {
+        t
+    }
 }
 
 /// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) without the libm

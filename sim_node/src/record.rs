@@ -288,7 +288,7 @@ impl std::fmt::Debug for McapSink {
 
 /// zstd level of the twin's recordings: 1, zstd's fastest. The camera frames are most of the
 /// bytes, and level 3 (the recorder's default) took about a quarter of the CPU time of a run
-/// with cameras; level 1 writes ≈ 10 % larger files (docs/decisions/0005-event-driven-engine.md).
+/// with cameras; level 1 writes ≈ 12 % larger files (docs/decisions/0005-event-driven-engine.md).
 pub const ZSTD_LEVEL: u32 = 1;
 
 impl McapSink {

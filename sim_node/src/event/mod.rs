@@ -111,6 +111,9 @@ pub struct EventEngine {
     /// Static grain data, and the free-fall-frame state X, V, ω, orientation at `t_loc`.
     g: Grains,
     t_loc: Vec<f64>,
+    /// Time at which each grain's stored orientation holds: it is brought forward only when
+    /// ω changes (a collision) or for a snapshot, not at every event.
+    t_rot: Vec<f64>,
     last_coll_s: Vec<f64>,
     last_partner: Vec<u32>,
     counter: Vec<u32>,
@@ -176,7 +179,8 @@ impl EventEngine {
         let lo = Vector3::new(-walls.half_x_m, -walls.half_y_m, z_lo);
         let hi = Vector3::new(walls.half_x_m, walls.half_y_m, z_hi);
         // Cubes one largest contact distance wide: the fewest pair candidates. (Cells of
-        // (V/N)^⅓ cross less often in a dilute gas but cost 1.5× more CPU at N = 4000.)
+        // (V/N)^⅓ cross less often in a dilute gas but cost 1.5× more CPU at N = 4000; 1.3×
+        // and 1.6× cut the crossings by 21 % and 38 % and still cost 2–7 % more.)
         let cell_m = 2.0 * r_max * (1.0 + 1e-6);
         let mut grid = Grid::new(lo, hi, cell_m, n);
         for i in 0..n {
@@ -190,6 +194,7 @@ impl EventEngine {
             table,
             g,
             t_loc: vec![0.0; n],
+            t_rot: vec![0.0; n],
             last_coll_s: vec![f64::NEG_INFINITY; n],
             last_partner: vec![u32::MAX; n],
             counter: vec![0; n],
@@ -242,7 +247,7 @@ impl EventEngine {
         self.g.memory_bytes()
             + self.cal.len() * std::mem::size_of::<Event>()
             + self.grid.memory_bytes()
-            + self.g.len() * (8 + 8 + 4 + 4 + 4)
+            + self.g.len() * (8 + 8 + 8 + 4 + 4 + 4)
     }
 
     /// Linear momentum Σ m v in the lab frame now (kg·m/s).
@@ -275,17 +280,27 @@ impl EventEngine {
         self.dirty = false;
     }
 
-    /// Moves grain `i`'s stored state forward to `t` (free flight).
+    /// Moves grain `i`'s stored position forward to `t` (free flight); the orientation
+    /// follows in [`Self::advance_rotation`].
     #[inline]
     fn advance(&mut self, i: usize, t: f64) {
         let dt = t - self.t_loc[i];
         if dt != 0.0 {
             self.g.pos[i] += self.g.vel[i] * dt;
+            self.t_loc[i] = t;
+        }
+    }
+
+    /// Brings grain `i`'s orientation forward to `t` (before its ω changes).
+    #[inline]
+    fn advance_rotation(&mut self, i: usize, t: f64) {
+        let dt = t - self.t_rot[i];
+        if dt != 0.0 {
             let w = self.g.omega[i];
             if w != Vector3::zeros() {
                 self.g.orientation[i] = rotate(self.g.orientation[i], w * dt);
             }
-            self.t_loc[i] = t;
+            self.t_rot[i] = t;
         }
     }
 
@@ -438,6 +453,8 @@ impl EventEngine {
                     let j = j as usize;
                     self.advance(i, t);
                     self.advance(j, t);
+                    self.advance_rotation(i, t);
+                    self.advance_rotation(j, t);
                     self.collide_pair(i, j, t)?;
                     self.bump(i)?;
                     self.bump(j)?;
@@ -447,6 +464,7 @@ impl EventEngine {
                 }
                 EventKind::Wall(w) => {
                     self.advance(i, t);
+                    self.advance_rotation(i, t);
                     self.collide_wall(i, w, t)?;
                     self.bump(i)?;
                     self.predict(i);
@@ -592,8 +610,9 @@ impl EventEngine {
             let dt = t - self.t_loc[i];
             out.pos[i] = self.g.pos[i] + self.g.vel[i] * dt + d;
             out.vel[i] = self.g.vel[i] + u;
-            if dt != 0.0 && self.g.omega[i] != Vector3::zeros() {
-                out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt);
+            let dt_rot = t - self.t_rot[i];
+            if dt_rot != 0.0 && self.g.omega[i] != Vector3::zeros() {
+                out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt_rot);
             }
         }
         out

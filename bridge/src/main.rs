@@ -157,48 +157,11 @@ fn main() {
 
 /// The bus transports asked for (`--ros2`, `--zenoh CONFIG`), sharing one [`BusConfig`].
 fn open_transports(args: &ReplayArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
-    let mut out: Vec<Box<dyn Transport>> = Vec::new();
     if !args.ros2 && args.zenoh.is_none() {
-        return Ok(out);
+        return Ok(Vec::new());
     }
     let cfg = BusConfig::from_env(&args.node_name, catalogue.namespace())?;
-    if args.ros2 {
-        out.push(open_dds_transport(&cfg, catalogue)?);
-    }
-    if let Some(config) = &args.zenoh {
-        out.push(open_zenoh_transport(&cfg, config, catalogue)?);
-    }
-    Ok(out)
-}
-
-#[cfg(feature = "dds")]
-fn open_dds_transport(cfg: &BusConfig, catalogue: &Catalogue) -> Result<Box<dyn Transport>> {
-    Ok(Box::new(bridge::dds::DdsTransport::open(cfg, catalogue).context("--ros2")?))
-}
-
-#[cfg(not(feature = "dds"))]
-fn open_dds_transport(_cfg: &BusConfig, _catalogue: &Catalogue) -> Result<Box<dyn Transport>> {
-    bail!("--ros2: this bridge was built without the `dds` feature")
-}
-
-#[cfg(feature = "zenoh")]
-fn open_zenoh_transport(
-    cfg: &BusConfig,
-    config: &std::path::Path,
-    catalogue: &Catalogue,
-) -> Result<Box<dyn Transport>> {
-    let t = bridge::zenoh::ZenohTransport::open(cfg, config, catalogue)
-        .with_context(|| format!("--zenoh {}", config.display()))?;
-    Ok(Box::new(t))
-}
-
-#[cfg(not(feature = "zenoh"))]
-fn open_zenoh_transport(
-    _cfg: &BusConfig,
-    config: &std::path::Path,
-    _catalogue: &Catalogue,
-) -> Result<Box<dyn Transport>> {
-    bail!("--zenoh {}: this bridge was built without the `zenoh` feature", config.display())
+    Ok(bridge::bus::open_transports(&cfg, args.ros2, args.zenoh.as_deref(), catalogue)?)
 }
 
 #[cfg(feature = "rerun")]
@@ -333,13 +296,8 @@ fn record(
     };
     let catalogue = Catalogue::new(namespace).context("--namespace")?;
     let cfg = BusConfig::from_env(node_name, catalogue.namespace())?;
-    let mut listeners: Vec<Box<dyn Listener>> = Vec::new();
-    if ros2 {
-        listeners.push(open_dds(&cfg, &catalogue)?);
-    }
-    if let Some(config) = zenoh {
-        listeners.push(open_zenoh(&cfg, &config, &catalogue)?);
-    }
+    let mut listeners: Vec<Box<dyn Listener>> =
+        bridge::bus::open_listeners(&cfg, ros2, zenoh.as_deref(), &catalogue)?;
     if listeners.is_empty() {
         bail!("nothing to listen to: give --ros2 and/or --zenoh CONFIG");
     }
@@ -369,30 +327,4 @@ fn record(
             Ok(3)
         }
     }
-}
-
-#[cfg(feature = "dds")]
-fn open_dds(cfg: &BusConfig, catalogue: &Catalogue) -> Result<Box<dyn Listener>> {
-    Ok(Box::new(bridge::dds::DdsListener::open(cfg, catalogue).context("--ros2")?))
-}
-
-#[cfg(not(feature = "dds"))]
-fn open_dds(_cfg: &BusConfig, _catalogue: &Catalogue) -> Result<Box<dyn Listener>> {
-    bail!("--ros2: this bridge was built without the `dds` feature")
-}
-
-#[cfg(feature = "zenoh")]
-fn open_zenoh(cfg: &BusConfig, config: &std::path::Path, catalogue: &Catalogue) -> Result<Box<dyn Listener>> {
-    let l = bridge::zenoh::ZenohListener::open(cfg, config, catalogue)
-        .with_context(|| format!("--zenoh {}", config.display()))?;
-    Ok(Box::new(l))
-}
-
-#[cfg(not(feature = "zenoh"))]
-fn open_zenoh(
-    _cfg: &BusConfig,
-    config: &std::path::Path,
-    _catalogue: &Catalogue,
-) -> Result<Box<dyn Listener>> {
-    bail!("--zenoh {}: this bridge was built without the `zenoh` feature", config.display())
 }

@@ -264,6 +264,9 @@ fn run(
     rerun: &RerunArgs,
 ) -> Result<i32> {
     let proto = Protocol::load(&path)?;
+    if !(0.0..=600.0).contains(&bus.bus_wait_s) {
+        anyhow::bail!("--bus-wait-s {}: expected 0 to 600 seconds", bus.bus_wait_s);
+    }
     let on_bus = bus.ros2 || bus.zenoh.is_some();
     let pace = bus.pace.unwrap_or(if on_bus { Pace::Realtime } else { Pace::Max });
     let kind = engine_kind.or(proto.engine().kind).unwrap_or(match pace {
@@ -353,9 +356,6 @@ fn run(
     meta.insert("pace".into(), pace.name().into());
     sink.mcap.metadata("spacegrains", meta)?;
     if on_bus && bus.bus_wait_s > 0.0 {
-        if !bus.bus_wait_s.is_finite() || bus.bus_wait_s > 600.0 {
-            anyhow::bail!("--bus-wait-s {}: expected 0 to 600 seconds", bus.bus_wait_s);
-        }
         std::thread::sleep(std::time::Duration::from_secs_f64(bus.bus_wait_s));
     }
 

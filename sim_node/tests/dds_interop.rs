@@ -12,107 +12,16 @@
 #![cfg(feature = "dds")]
 #![allow(clippy::unwrap_used)]
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
-const MARK: &str = "SPACEGRAINS_IN_NETNS";
+mod bus_support;
+use bus_support::*;
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-/// Outside the namespace: runs this very test again through `scripts/netns.sh` and returns
-/// false (the caller returns). Inside: returns true (the caller runs the body).
-fn in_netns(test: &str) -> bool {
-    if std::env::var_os(MARK).is_some() {
-        return true;
-    }
-    let exe = std::env::current_exe().unwrap();
-    let status = Command::new(repo_root().join("scripts/netns.sh"))
-        .arg("env")
-        .arg(format!("{MARK}=1"))
-        .arg(exe)
-        .args([test, "--exact", "--nocapture", "--test-threads=1"])
-        .status()
-        .expect("running scripts/netns.sh");
-    assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");
-    false
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("dds_interop")
-        .join(format!("{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// `.venv/bin/python` able to import cyclonedds (runs scripts/setup-python.sh if not).
-fn venv_python() -> PathBuf {
-    let root = repo_root();
-    let python = root.join(".venv/bin/python");
-    let ok = |p: &Path| {
-        Command::new(p).args(["-c", "import cyclonedds.domain"]).output().is_ok_and(|o| o.status.success())
-    };
-    if !ok(&python) {
-        let o = Command::new("bash").arg(root.join("scripts/setup-python.sh")).output().unwrap();
-        assert!(o.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&o.stderr));
-        assert!(ok(&python), "{} cannot import cyclonedds", python.display());
-    }
-    python
-}
-
-fn wait_timeout(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-fn protocol(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols").join(name)
-}
-
-fn sim_node(proto: &Path, out: &Path, extra: &[&str]) -> Command {
-    let mut c = Command::new(SIM_NODE);
-    c.arg("run").arg(proto).arg("--out").arg(out).args(extra);
-    c
-}
-
-fn report(out: &Path, stem: &str) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join(format!("{stem}.json"))).unwrap();
-    serde_json::from_str(&text).unwrap()
-}
-
-/// Messages per topic, from an MCAP file's summary statistics.
-fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
-    let bytes = std::fs::read(path).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("the recording has a summary");
-    let stats = summary.stats.expect("the summary has statistics");
-    stats.channel_message_counts.iter().map(|(id, n)| (summary.channels[id].topic.clone(), *n)).collect()
-}
-
-/// Telemetry: everything the twin publishes on its own schedule (not the command echo).
-fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
-    counts
-        .iter()
-        .filter(|(t, _)| !t.ends_with("/drive/ack") && !t.ends_with("/drive/command"))
-        .map(|(t, n)| (t.clone(), *n))
-        .collect()
-}
+/// What the independent client needs from the venv.
+const PY_IMPORTS: &str = "cyclonedds.domain";
+const SUITE: &str = "dds_interop";
 
 /// Cyclone DDS receives the twin's accelerometer, force, camera and clock topics and decodes
 /// them with its own IDL types; a drive command is acknowledged and drive/state follows; bad
@@ -122,12 +31,12 @@ fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
 /// the same protocol run without a bus.
 #[test]
 fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
-    if !in_netns("cyclonedds_peer_reads_telemetry_and_commands_the_drive") {
+    if !in_netns("cyclonedds_peer_reads_telemetry_and_commands_the_drive", PY_IMPORTS) {
         return;
     }
-    let python = venv_python();
+    let python = venv_python(PY_IMPORTS);
     let proto = protocol("dds-interop.toml");
-    let out_bus = temp_dir("bus");
+    let out_bus = temp_dir(SUITE, "bus");
     let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "max"])
         .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
         .env("ROS_DOMAIN_ID", "7")
@@ -166,7 +75,7 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
     assert_eq!(bus_counts["/spacegrains/drive/command"], 20_027);
 
     // The same protocol without a bus: the same telemetry, message for message.
-    let out_ref = temp_dir("ref");
+    let out_ref = temp_dir(SUITE, "ref");
     let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
     let ref_counts = mcap_counts(&out_ref.join("dds-interop.mcap"));
@@ -179,10 +88,10 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
 /// topic, including the commands it heard and their acknowledgements.
 #[test]
 fn bridge_record_hears_what_the_twin_records() {
-    if !in_netns("bridge_record_hears_what_the_twin_records") {
+    if !in_netns("bridge_record_hears_what_the_twin_records", PY_IMPORTS) {
         return;
     }
-    let out = temp_dir("record");
+    let out = temp_dir(SUITE, "record");
     let heard = out.join("heard.mcap");
     let catalogue = msgs::catalogue::Catalogue::default();
     let cfg = bridge::BusConfig::from_env("recorder_under_test", "/spacegrains").unwrap();

@@ -14,120 +14,17 @@
 #![cfg(feature = "zenoh")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
-const MARK: &str = "SPACEGRAINS_IN_NETNS";
+mod bus_support;
+use bus_support::*;
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-/// Network interfaces this process sees (`/proc/self/net/dev` is per network namespace).
-fn interfaces() -> Vec<String> {
-    let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap();
-    dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(|s| s.trim().to_string()).collect()
-}
-
-/// Outside the namespace: prepares the Python venv (in the host namespace: it may download the
-/// pinned packages), runs this very test again through `scripts/netns.sh` and returns false
-/// (the caller returns). Inside: checks that only `lo` exists and returns true.
-fn in_netns(test: &str) -> bool {
-    if std::env::var_os(MARK).is_some() {
-        assert_eq!(interfaces(), vec!["lo".to_string()], "not in a loopback-only network namespace");
-        return true;
-    }
-    venv_python();
-    let exe = std::env::current_exe().unwrap();
-    let status = Command::new(repo_root().join("scripts/netns.sh"))
-        .arg("env")
-        .arg(format!("{MARK}=1"))
-        .arg(exe)
-        .args([test, "--exact", "--nocapture", "--test-threads=1"])
-        .status()
-        .expect("running scripts/netns.sh");
-    assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");
-    false
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("zenoh_interop")
-        .join(format!("{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// `.venv/bin/python` able to import zenoh and rosbags (runs scripts/setup-python.sh if not).
-fn venv_python() -> PathBuf {
-    let root = repo_root();
-    let python = root.join(".venv/bin/python");
-    let ok = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import zenoh, zenoh.ext, rosbags.typesys"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !ok(&python) {
-        assert!(std::env::var_os(MARK).is_none(), "no usable .venv inside the namespace");
-        let o = Command::new("bash").arg(root.join("scripts/setup-python.sh")).output().unwrap();
-        assert!(o.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&o.stderr));
-        assert!(ok(&python), "{} cannot import zenoh and rosbags", python.display());
-    }
-    python
-}
-
-fn wait_timeout(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-fn protocol(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols").join(name)
-}
-
-fn sim_node(proto: &Path, out: &Path, extra: &[&str]) -> Command {
-    let mut c = Command::new(SIM_NODE);
-    c.arg("run").arg(proto).arg("--out").arg(out).args(extra);
-    c
-}
-
-fn report(out: &Path, stem: &str) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join(format!("{stem}.json"))).unwrap();
-    serde_json::from_str(&text).unwrap()
-}
-
-/// Messages per topic, from an MCAP file's summary statistics.
-fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
-    let bytes = std::fs::read(path).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("the recording has a summary");
-    let stats = summary.stats.expect("the summary has statistics");
-    stats.channel_message_counts.iter().map(|(id, n)| (summary.channels[id].topic.clone(), *n)).collect()
-}
-
-/// Telemetry: everything the twin publishes on its own schedule (not the command echo).
-fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
-    counts
-        .iter()
-        .filter(|(t, _)| !t.ends_with("/drive/ack") && !t.ends_with("/drive/command"))
-        .map(|(t, n)| (t.clone(), *n))
-        .collect()
-}
+/// What the independent client needs from the venv.
+const PY_IMPORTS: &str = "zenoh, zenoh.ext, rosbags.typesys";
+const SUITE: &str = "zenoh_interop";
 
 /// A loopback-only Zenoh peer configuration in `dir`.
 fn peer_config(dir: &Path, name: &str, listen: u16, connect: &[u16]) -> PathBuf {
@@ -159,12 +56,12 @@ const LATENCY_COMMANDS: u64 = 20;
 /// protocol run without a bus.
 #[test]
 fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
-    if !in_netns("python_zenoh_client_reads_the_twin_and_commands_the_drive") {
+    if !in_netns("python_zenoh_client_reads_the_twin_and_commands_the_drive", PY_IMPORTS) {
         return;
     }
-    let python = venv_python();
+    let python = venv_python(PY_IMPORTS);
     let proto = protocol("zenoh-interop.toml");
-    let out_bus = temp_dir("bus");
+    let out_bus = temp_dir(SUITE, "bus");
     let config = repo_root().join("config/zenoh-peer-loopback.json5");
     let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "max"])
         .args(["--bus-wait-s", "5"]) // time for the Python client to start and connect
@@ -207,7 +104,7 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
     assert_eq!(bus_counts["/spacegrains/drive/command"], on_topic - 1 + 2);
 
     // The same protocol without a bus: the same telemetry, message for message.
-    let out_ref = temp_dir("ref");
+    let out_ref = temp_dir(SUITE, "ref");
     let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
     let ref_counts = mcap_counts(&out_ref.join("zenoh-interop.mcap"));
@@ -222,7 +119,7 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
 /// and waits its second of discovery before the first step.
 #[test]
 fn bridge_record_over_zenoh_hears_what_the_twin_records() {
-    if !in_netns("bridge_record_over_zenoh_hears_what_the_twin_records") {
+    if !in_netns("bridge_record_over_zenoh_hears_what_the_twin_records", PY_IMPORTS) {
         return;
     }
     record_over_zenoh(&protocol("e2e-all-streams.toml"), "e2e-all-streams");
@@ -230,7 +127,7 @@ fn bridge_record_over_zenoh_hears_what_the_twin_records() {
 }
 
 fn record_over_zenoh(proto: &Path, stem: &str) {
-    let out = temp_dir(&format!("record-{stem}"));
+    let out = temp_dir(SUITE, &format!("record-{stem}"));
     let heard = out.join("heard.mcap");
     let recorder_cfg = peer_config(&out, "recorder", 7449, &[]);
     let twin_cfg = peer_config(&out, "twin", 7448, &[7449]);

@@ -160,6 +160,13 @@ pub trait Transport: Send {
     /// Counters so far.
     fn stats(&self) -> TransportStats;
 
+    /// How many subscribers of `topic` this transport knows of (DDS: readers discovered on the
+    /// topic), or `None` where it cannot tell (the default; Zenoh). `bridge replay
+    /// --wait-subscribers` waits on it before the first message.
+    fn subscribers(&self, _topic: &TopicSpec) -> Option<usize> {
+        None
+    }
+
     /// Flushes what is queued (waiting at most `timeout`) and closes the transport.
     fn shutdown(&mut self, timeout: std::time::Duration) -> Result<TransportStats, BusError>;
 }

@@ -281,6 +281,8 @@ pub struct DdsTransport {
     index: HashMap<TopicKey, usize>,
     pending: HashSet<u64>,
     worker: Option<JoinHandle<Result<(), BusError>>>,
+    /// The node's DDS participant (shared with the worker), for its discovery database.
+    participant: rustdds::DomainParticipant,
 }
 
 impl std::fmt::Debug for DdsTransport {
@@ -315,7 +317,8 @@ impl DdsTransport {
         // Commands wait here until the node polls between engine chunks: room for bursts
         // (16 × the outgoing depth; a command is ~100 bytes).
         let (in_tx, in_rx) = mpsc::sync_channel::<Incoming>(depth.saturating_mul(16));
-        let (ready_tx, ready_rx) = mpsc::channel::<Result<HashMap<TopicKey, usize>, BusError>>();
+        type Ready = (HashMap<TopicKey, usize>, rustdds::DomainParticipant);
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<Ready, BusError>>();
         let counters = Arc::new(Counters::default());
         let cfg2 = cfg.clone();
         let cat = catalogue.clone();
@@ -323,8 +326,9 @@ impl DdsTransport {
         let worker = std::thread::Builder::new()
             .name(format!("dds-{}", cfg.node_name))
             .spawn(move || -> Result<(), BusError> {
-                let setup = (|| -> Result<(Worker, HashMap<TopicKey, usize>), BusError> {
+                let setup = (|| -> Result<(Worker, Ready), BusError> {
                     let (ctx, mut node) = open_node(&cfg2)?;
+                    let participant = ctx.domain_participant();
                     let mut publishers = Vec::new();
                     let mut index = HashMap::new();
                     for spec in cat.by_direction(Direction::Published) {
@@ -360,11 +364,11 @@ impl DdsTransport {
                         replies: HashMap::new(),
                         next_token: 1,
                     };
-                    Ok((w, index))
+                    Ok((w, (index, participant)))
                 })();
                 let mut w = match setup {
-                    Ok((w, index)) => {
-                        let _ = ready_tx.send(Ok(index));
+                    Ok((w, ready)) => {
+                        let _ = ready_tx.send(Ok(ready));
                         w
                     }
                     Err(e) => {
@@ -375,8 +379,8 @@ impl DdsTransport {
                 w.run(&out_rx, &ctl_rx, &in_tx, &c2)
             })
             .map_err(|e| setup_err(format!("starting the worker thread: {e}")))?;
-        let index = match ready_rx.recv() {
-            Ok(Ok(index)) => index,
+        let (index, participant) = match ready_rx.recv() {
+            Ok(Ok(ready)) => ready,
             Ok(Err(e)) => {
                 let _ = worker.join();
                 return Err(e);
@@ -397,6 +401,7 @@ impl DdsTransport {
             index,
             pending: HashSet::new(),
             worker: Some(worker),
+            participant,
         })
     }
 
@@ -584,6 +589,14 @@ impl Transport for DdsTransport {
 
     fn stats(&self) -> TransportStats {
         self.counters.snapshot()
+    }
+
+    /// Readers of `topic` in the participant's discovery database (SEDP): remote ones, and
+    /// any of this process.
+    fn subscribers(&self, topic: &TopicSpec) -> Option<usize> {
+        let dds_name = format!("rt{}", topic.name);
+        let readers = self.participant.discovered_readers();
+        Some(readers.iter().filter(|r| r.subscription_topic_data.topic_name == dds_name).count())
     }
 
     fn shutdown(&mut self, timeout: Duration) -> Result<TransportStats, BusError> {

@@ -96,6 +96,16 @@ struct ReplayArgs {
     /// Node name on the bus.
     #[arg(long, default_value = "spacegrains_replay")]
     node_name: String,
+    /// With a bus: seconds to wait after joining it before the first message, so that
+    /// subscribers discover the replay and receive the very first messages (0 to 600). With
+    /// --wait-subscribers, the longest wait.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    bus_wait_s: f64,
+    /// With a bus: start as soon as every replayed topic has at least N subscribers on each
+    /// transport that can tell (DDS: readers discovered; Zenoh cannot tell and waits
+    /// --bus-wait-s), or after --bus-wait-s with a warning naming the topics still without.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    wait_subscribers: usize,
     #[command(flatten)]
     rerun: RerunArgs,
 }
@@ -155,6 +165,9 @@ fn main() {
     std::process::exit(code);
 }
 
+/// How long the replay waits, at the end, for the transports to send what they still queue.
+const BUS_FLUSH: Duration = Duration::from_secs(5);
+
 /// The bus transports asked for (`--ros2`, `--zenoh CONFIG`), sharing one [`BusConfig`].
 fn open_transports(args: &ReplayArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
     if !args.ros2 && args.zenoh.is_none() {
@@ -209,6 +222,50 @@ impl ReplaySink for NoRerun {
     }
 }
 
+/// The wait before the first message on the bus: `--bus-wait-s`, or with `--wait-subscribers`
+/// until the subscribers are there (at most `--bus-wait-s`).
+fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFilter) -> Result<()> {
+    let wait = Duration::from_secs_f64(args.bus_wait_s);
+    if args.wait_subscribers == 0 {
+        std::thread::sleep(wait);
+        return Ok(());
+    }
+    // The topics that have messages to replay (a channel may have none, e.g. /diagnostics).
+    let mut names = std::collections::BTreeSet::new();
+    replay::read_mcap(&args.file, bytes, |ev| {
+        if let replay::McapEvent::Message(m) = ev {
+            if topics.keeps(&m.channel.topic) && !names.contains(&m.channel.topic) {
+                names.insert(m.channel.topic.clone());
+            }
+        }
+        Ok(replay::Flow::Continue)
+    })?;
+    let names: Vec<String> = names.into_iter().collect();
+    let t0 = std::time::Instant::now();
+    let missing = bus.wait_for_subscribers(&names, args.wait_subscribers, wait);
+    if missing.is_empty() {
+        // A reader discovered is matched by its writer a moment later.
+        std::thread::sleep(SUBSCRIBER_GRACE);
+        eprintln!(
+            "subscribers: {} on each replayed topic after {:.2} s",
+            args.wait_subscribers,
+            t0.elapsed().as_secs_f64()
+        );
+    } else {
+        eprintln!(
+            "warning: after {:.1} s, fewer than {} subscribers on: {}",
+            args.bus_wait_s,
+            args.wait_subscribers,
+            missing.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// Between a subscriber's discovery and the first message (RustDDS matches a discovered reader
+/// to its writers just after).
+const SUBSCRIBER_GRACE: Duration = Duration::from_millis(200);
+
 fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -224,6 +281,14 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         stop: Some(stop),
     };
     options.validate()?;
+    if !(0.0..=600.0).contains(&args.bus_wait_s) {
+        return Err(replay::ReplayError::Invalid {
+            what: "--bus-wait-s",
+            value: args.bus_wait_s.to_string(),
+            reason: "0 to 600 seconds",
+        }
+        .into());
+    }
     let catalogue =
         Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
     let bytes = replay::load(&args.file)?;
@@ -232,6 +297,9 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     let mut bus = (!transports.is_empty()).then(|| BusSink::new(transports, catalogue.clone()));
     let mut copy = args.to_mcap.as_deref().map(McapCopySink::new);
     let mut rerun = open_rerun(&args.rerun, &catalogue)?;
+    if let Some(b) = bus.as_ref() {
+        wait_for_bus(b, &args, &bytes, &options.topics)?;
+    }
     let mut sinks: Vec<&mut dyn ReplaySink> = Vec::new();
     if let Some(b) = bus.as_mut() {
         sinks.push(b);
@@ -247,7 +315,37 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
             "nothing to replay into: give --to-mcap, --rerun-save, --rerun-connect, --ros2 or --zenoh CONFIG"
         );
     }
-    let report = replay::replay(&args.file, &bytes, &options, &mut sinks)?;
+    let result = replay::replay(&args.file, &bytes, &options, &mut sinks);
+    drop(sinks);
+    // Whatever happened, flush what the transports still queue (reliable readers get the last
+    // messages) before the process ends.
+    let mut bus_lines = Vec::new();
+    if let Some(b) = bus.take() {
+        for (topic, n) in &b.not_on_bus {
+            bus_lines.push(format!("bus        {topic}: {n} messages not published (not in the catalogue)"));
+        }
+        for mut t in b.into_transports() {
+            match t.shutdown(BUS_FLUSH) {
+                Ok(s) => bus_lines.push(format!(
+                    "bus        {}: offered {}, sent {}, dropped {}",
+                    t.name(),
+                    s.offered,
+                    s.sent,
+                    s.dropped
+                )),
+                Err(e) => eprintln!("warning: closing {}: {e}", t.name()),
+            }
+        }
+    }
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            for line in &bus_lines {
+                eprintln!("{line}");
+            }
+            return Err(e.into());
+        }
+    };
 
     let (a, b) = report.window_ns;
     println!(
@@ -258,10 +356,21 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         b as f64 * 1e-9,
         report.passes
     );
+    if let Some(start) = report.schedule_start {
+        // The schedule's origin on the wall clock, for receivers that time what they get.
+        let since = std::time::Instant::now().saturating_duration_since(start);
+        let origin = std::time::SystemTime::now().checked_sub(since).and_then(|t| {
+            t.duration_since(std::time::UNIX_EPOCH).ok().and_then(|d| u64::try_from(d.as_nanos()).ok())
+        });
+        if let Some(ns) = origin {
+            println!("schedule   window start due at unix time {ns} ns");
+        }
+    }
     if let Some(l) = report.lateness {
         println!(
-            "timing     late by median {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            "timing     late by median {:.3} ms, p90 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
             l.median_s * 1e3,
+            l.p90_s * 1e3,
             l.p99_s * 1e3,
             l.max_s * 1e3
         );
@@ -269,10 +378,8 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     if let (Some(c), Some(out)) = (&copy, &args.to_mcap) {
         println!("to-mcap    {} ({} messages)", out.display(), c.messages);
     }
-    if let Some(b) = &bus {
-        for (topic, n) in &b.not_on_bus {
-            println!("bus        {topic}: {n} messages not published (not in the catalogue)");
-        }
+    for line in &bus_lines {
+        println!("{line}");
     }
     if let Some(t) = &report.truncated {
         eprintln!("warning: {}: damaged recording, {t}", args.file.display());

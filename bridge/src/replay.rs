@@ -479,6 +479,8 @@ impl ReplayOptions {
 pub struct Lateness {
     /// Median (s).
     pub median_s: f64,
+    /// 90th percentile (s).
+    pub p90_s: f64,
     /// 99th percentile (s).
     pub p99_s: f64,
     /// Largest (s).
@@ -486,14 +488,15 @@ pub struct Lateness {
 }
 
 impl Lateness {
-    /// Median, 99th percentile and maximum of `samples_s` (sorted in place); zeros when empty.
+    /// Median, 90th and 99th percentiles and maximum of `samples_s` (sorted in place); zeros
+    /// when empty.
     pub fn of(samples_s: &mut [f64]) -> Self {
         if samples_s.is_empty() {
             return Self::default();
         }
         samples_s.sort_by(f64::total_cmp);
         let at = |q: f64| samples_s[((samples_s.len() - 1) as f64 * q).round() as usize];
-        Self { median_s: at(0.5), p99_s: at(0.99), max_s: samples_s[samples_s.len() - 1] }
+        Self { median_s: at(0.5), p90_s: at(0.9), p99_s: at(0.99), max_s: samples_s[samples_s.len() - 1] }
     }
 }
 
@@ -686,6 +689,30 @@ impl BusSink {
         self.transports
     }
 
+    /// Waits until each of `topics` (those of the catalogue; others are skipped) has at least
+    /// `min` subscribers on every transport that can tell ([`Transport::subscribers`]; DDS
+    /// can, Zenoh cannot), or until `timeout`. Returns what is still missing when it gave up,
+    /// as `transport topic (n)` entries; empty when every count was reached.
+    pub fn wait_for_subscribers(&self, topics: &[String], min: usize, timeout: Duration) -> Vec<String> {
+        let t0 = Instant::now();
+        loop {
+            let mut missing = Vec::new();
+            for t in &self.transports {
+                for topic in topics {
+                    let Some(spec) = self.catalogue.find(topic) else { continue };
+                    match t.subscribers(spec) {
+                        Some(n) if n < min => missing.push(format!("{} {topic} ({n})", t.name())),
+                        _ => {}
+                    }
+                }
+            }
+            if missing.is_empty() || t0.elapsed() >= timeout {
+                return missing;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     fn publish(&mut self, key_topic: &str, stamp_ns: i64, cdr: &[u8]) -> Result<bool, ReplayError> {
         let Some(spec) = self.catalogue.find(key_topic) else { return Ok(false) };
         for t in self.transports.iter_mut() {
@@ -867,7 +894,7 @@ mod tests {
     fn lateness_quantiles() {
         let mut v: Vec<f64> = (0..=100).map(f64::from).collect();
         let l = Lateness::of(&mut v);
-        assert_eq!((l.median_s, l.p99_s, l.max_s), (50.0, 99.0, 100.0));
+        assert_eq!((l.median_s, l.p90_s, l.p99_s, l.max_s), (50.0, 90.0, 99.0, 100.0));
         assert_eq!(Lateness::of(&mut []), Lateness::default());
     }
 

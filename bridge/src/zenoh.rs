@@ -55,6 +55,9 @@ use crate::rmw_zenoh::{data_key, gid_from_token, Attachment, EntityKind, NodeIde
 /// Transport name in errors and stats.
 const NAME: &str = "zenoh";
 
+/// How long the session stays open at shutdown after the last message was handed to Zenoh.
+const LINGER: Duration = Duration::from_millis(500);
+
 /// Environment variable that lets a non-loopback or multicast configuration through (warned).
 pub const ALLOW_NETWORK_ENV: &str = "SPACEGRAINS_ZENOH_ALLOW_NETWORK";
 
@@ -590,6 +593,10 @@ impl Transport for ZenohTransport {
                 let _ = worker.join();
             }
         }
+        // Zenoh has no flush: what `put` accepted may still wait in the session's batches, and
+        // closing the session at once discards it (a replay lost its last ~10 ms so). Stay up a
+        // little, within the timeout, as the DDS transport does.
+        std::thread::sleep(LINGER.min(deadline.saturating_duration_since(Instant::now())));
         if let Ok(mut map) = self.pending.lock() {
             map.clear();
         }

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use bridge::bus::{BusError, Incoming, ReplyToken, Transport, TransportStats};
 use bridge::replay::{self, BusSink, McapCopySink, ReplayError, ReplayOptions, ReplaySink, TopicFilter};
 use bridge::{McapRecorder, RecorderOptions};
-use common::{temp_path, QOS_YAML, STRING_HASH, STRING_SCHEMA, STRING_TYPE};
+use common::{machine_load, temp_path, QOS_YAML, STRING_HASH, STRING_SCHEMA, STRING_TYPE};
 use msgs::catalogue::{Catalogue, Piston, TopicKey, TopicSpec};
 
 /// A type no catalogue knows, with a made-up hash: it must pass through untouched.
@@ -168,16 +168,6 @@ fn replay_at_rate_one_keeps_recorded_timing() {
         assert!(l.median_s < 5e-3, "median {:.3} ms", l.median_s * 1e3);
         assert!(l.max_s < 0.2, "max {:.3} ms", l.max_s * 1e3);
     }
-}
-
-/// One-minute load average and the number of cores.
-fn machine_load() -> (f64, f64) {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
-    let load = std::fs::read_to_string("/proc/loadavg")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(0.0);
-    (load, cores)
 }
 
 #[test]

@@ -62,3 +62,14 @@ pub fn temp_path(name: &str) -> PathBuf {
     let _ = std::fs::remove_file(&path);
     path
 }
+
+/// One-minute load average and the number of cores (timing checks are tight only where the
+/// machine has a core to spare).
+pub fn machine_load() -> (f64, f64) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0.0);
+    (load, cores)
+}

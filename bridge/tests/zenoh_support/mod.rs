@@ -1,5 +1,6 @@
-//! Helpers of the Zenoh integration tests: every test body runs inside a private network
-//! namespace with only the loopback interface (`scripts/netns.sh`), never in the host's.
+//! Helpers of the bridge's bus integration tests (Zenoh, and the replay onto DDS and Zenoh):
+//! every test body runs inside a private network namespace with only the loopback interface
+//! (`scripts/netns.sh`), never in the host's.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
@@ -65,13 +66,16 @@ pub fn peer_config(name: &str, listen: u16, connect: &[u16]) -> PathBuf {
 /// `./.venv/bin/python` with `zenoh` and `rosbags` importable; runs `scripts/setup-python.sh`
 /// once (in the host namespace: it may download the pinned packages) if they are not.
 pub fn venv_python() -> PathBuf {
+    venv_python_with("zenoh, rosbags.typesys")
+}
+
+/// `./.venv/bin/python` able to run `import {imports}`; runs `scripts/setup-python.sh` once (in
+/// the host namespace only) if it cannot.
+pub fn venv_python_with(imports: &str) -> PathBuf {
     let root = repo_root();
     let python = root.join(".venv/bin/python");
     let importable = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import zenoh, rosbags.typesys"])
-            .output()
-            .is_ok_and(|o| o.status.success())
+        Command::new(p).args(["-c", &format!("import {imports}")]).output().is_ok_and(|o| o.status.success())
     };
     if std::env::var_os(IN_NETNS).is_none() && !importable(&python) {
         let out = Command::new("bash")
@@ -86,6 +90,6 @@ pub fn venv_python() -> PathBuf {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    assert!(importable(&python), "{} cannot import zenoh and rosbags", python.display());
+    assert!(importable(&python), "{} cannot import {imports}", python.display());
     python
 }

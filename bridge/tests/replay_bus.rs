@@ -25,9 +25,9 @@ mod zenoh_support;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use common::machine_load;
 use zenoh_support::{in_private_netns, repo_root, venv_python_with};
@@ -51,25 +51,23 @@ enum Bus {
 
 #[test]
 fn replay_onto_dds_reaches_cyclonedds_intact_and_on_time() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    in_private_netns(
-        "replay_onto_dds_reaches_cyclonedds_intact_and_on_time",
-        || {
-            venv_python_with(IMPORTS);
-        },
-        || replay_and_check(Bus::Dds),
-    );
+    in_netns("replay_onto_dds_reaches_cyclonedds_intact_and_on_time", Bus::Dds);
 }
 
 #[test]
 fn replay_onto_zenoh_reaches_python_zenoh_intact_and_on_time() {
+    in_netns("replay_onto_zenoh_reaches_python_zenoh_intact_and_on_time", Bus::Zenoh);
+}
+
+/// Runs the test `name` for `bus` inside a private network namespace, one test at a time.
+fn in_netns(name: &str, bus: Bus) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     in_private_netns(
-        "replay_onto_zenoh_reaches_python_zenoh_intact_and_on_time",
+        name,
         || {
             venv_python_with(IMPORTS);
         },
-        || replay_and_check(Bus::Zenoh),
+        || replay_and_check(bus),
     );
 }
 
@@ -97,22 +95,6 @@ fn read_recording(path: &Path) -> BTreeMap<String, Vec<Recorded>> {
             .push(Recorded { log_ns: m.log_time, publish_ns: m.publish_time });
     }
     out
-}
-
-/// Waits for `child`, killing it after `limit`.
-fn wait_limited(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Median, p90, p99, min and max of `v` (ms), as one line.
@@ -183,7 +165,8 @@ fn replay_and_check(bus: Bus) {
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("bridge replay ({replay_wall_s:.1} s):\n{stdout}{stderr}");
     assert!(out.status.success(), "bridge replay: {:?}", out.status);
-    let status = wait_limited(&mut receiver, Duration::from_secs(60), "replay_receiver.py");
+    // The receiver ends by itself: all messages in, 5 s without any, or its 45 s timeout.
+    let status = receiver.wait().unwrap();
     assert!(status.success(), "replay_receiver.py: {status:?}");
 
     // What the replay says it did: every message offered to the transport and sent, none

@@ -168,6 +168,10 @@ CYCLONE_CONFIG = (
 )
 
 
+# Samples taken at once from one reader (the take allocates room for this many).
+TAKE_BATCH = 256
+
+
 def receive_dds(args, channels, messages, defs, report):
     import os
 
@@ -205,13 +209,16 @@ def receive_dds(args, channels, messages, defs, report):
             # The serialised samples as they arrived; decoded only after the replay, so that the
             # receive times are not held up by Python decoding (a 128 KiB image takes ~6 ms).
             now = time.time_ns()
-            ret = ddspy_take(reader._ref, mask, 100000)
-            if isinstance(ret, int):
-                raise RuntimeError(f"take on rt{topic}: DDS error {ret}")
-            for data, info in ret:
-                if info.valid_data:
-                    got[topic].append((now, bytes(data), info.source_timestamp))
-                    n += 1
+            while True:
+                ret = ddspy_take(reader._ref, mask, TAKE_BATCH)
+                if isinstance(ret, int):
+                    raise RuntimeError(f"take on rt{topic}: DDS error {ret}")
+                for data, info in ret:
+                    if info.valid_data:
+                        got[topic].append((now, bytes(data), info.source_timestamp))
+                        n += 1
+                if len(ret) < TAKE_BATCH:
+                    break
         return n
 
     wait_loop(args, channels, messages, got, drain)
@@ -231,7 +238,8 @@ def same_padded(received, recorded):
     serialised payload is padded to 4-byte alignment; RustDDS leaves the encapsulation options'
     padding count at 0, as many writers do, and every reader ignores the tail)."""
     tail = received[len(recorded):]
-    return received[:len(recorded)] == recorded and len(received) % 4 == 0 and len(tail) < 4 and not any(tail)
+    padded = len(received) % 4 == 0 and len(tail) < 4 and not any(tail)
+    return received[:len(recorded)] == recorded and (not tail or padded)
 
 
 # ---- Zenoh ----------------------------------------------------------------------------------

@@ -10,8 +10,9 @@
 //! sequence numbers); the replay dropped nothing. Timing at ×1: per message,
 //! (receive − first receive) − (log time − first log time) is printed as a distribution
 //! (and, for DDS, the same from the DDS source time stamps, i.e. when the replay wrote each
-//! sample), with the replay's own lateness against its schedule. Only a loose bound is
-//! asserted (median within 5 ms): the figures are a CI machine's, shared with other jobs.
+//! sample), with the replay's own lateness against its schedule. Asserted: no message before
+//! it is due; the median within 5 ms only when the load is below the core count (the figures
+//! are a CI machine's, shared with other jobs).
 //!
 //! Network safety: each test re-executes itself inside `scripts/netns.sh` (a loopback-only
 //! network namespace); Zenoh endpoints are on 127.0.0.1 only, multicast scouting off.
@@ -263,6 +264,7 @@ fn replay_and_check(bus: Bus) {
     let (recv_median_ms, line) = distribution(&mut recv_err);
     eprintln!("  receive − first receive − recorded offset: {line}");
     let (due_median_ms, line) = distribution(&mut due_err);
+    let due_min_ms = due_err[0];
     eprintln!("  receive − replay's schedule (start + offset): {line}");
     if bus == Bus::Dds {
         let (_, line) = distribution(&mut source_err);
@@ -273,11 +275,16 @@ fn replay_and_check(bus: Bus) {
     if let Some(l) = stdout.lines().find(|l| l.starts_with("timing")) {
         eprintln!("  replay's own lateness against its schedule: {}", l.trim_start_matches("timing").trim());
     }
-    // A loose bound only: the 5 ms acceptance figure is reported, not asserted, as it is the
-    // scheduler's on a shared machine (tight only where there is a core to spare).
+    // Causality, which no load can break: nothing arrives before the replay's schedule says it
+    // is due (the replay never sends early; 1 ms for the origin's conversion to the wall clock).
+    assert!(due_min_ms > -1.0, "a message arrived {:.3} ms before it was due", -due_min_ms);
+    // The 5 ms acceptance figure is the scheduler's on a shared machine: asserted (on the
+    // median) only where a core is free, printed always.
     let (load, cores) = machine_load();
-    let bound_ms = if load < cores { 5.0 } else { 50.0 };
-    eprintln!("  (load {load:.1} on {cores} cores: median bound ±{bound_ms} ms)");
-    assert!(recv_median_ms.abs() < bound_ms, "median error from the first receive {recv_median_ms:.3} ms");
-    assert!(due_median_ms.abs() < bound_ms, "median error from the schedule {due_median_ms:.3} ms");
+    if load < cores {
+        assert!(recv_median_ms.abs() < 5.0, "median error from the first receive {recv_median_ms:.3} ms");
+        assert!(due_median_ms.abs() < 5.0, "median error from the schedule {due_median_ms:.3} ms");
+    } else {
+        eprintln!("  (load {load:.1} on {cores} cores: the timing is printed, not checked)");
+    }
 }

@@ -38,7 +38,7 @@ const BRIDGE: &str = env!("CARGO_BIN_EXE_bridge");
 const IMPORTS: &str = "cyclonedds.domain, zenoh, rosbags.typesys, mcap.reader";
 /// ROS domain of the replay and the receiver (DDS domain, first chunk of the Zenoh keys).
 const DOMAIN: &str = "11";
-/// Where the receiver listens for the replay's Zenoh peer (config/zenoh-peer-loopback.json5
+/// Where the receiver listens for the replay's Zenoh peer (config/zenoh-replay-loopback.json5
 /// connects there, as it would to rmw_zenohd).
 const ZENOH_ROUTER_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 /// The two tests run one after the other: each measures timing on a machine of two cores.
@@ -156,7 +156,7 @@ fn replay_and_check(bus: Bus) {
         // subscribers at once; 2 s for that.
         Bus::Zenoh => replay
             .arg("--zenoh")
-            .arg(repo_root().join("config/zenoh-peer-loopback.json5"))
+            .arg(repo_root().join("config/zenoh-replay-loopback.json5"))
             .args(["--bus-wait-s", "2"]),
     };
     let t0 = Instant::now();

@@ -26,7 +26,8 @@ use bus_support::*;
 const PY_IMPORTS: &str = "zenoh, zenoh.ext, rosbags.typesys";
 const SUITE: &str = "zenoh_interop";
 
-/// A loopback-only Zenoh peer configuration in `dir`.
+/// A loopback-only Zenoh peer configuration in `dir`, with the data queue of
+/// config/zenoh-peer-loopback.json5 (16 batches, 20 ms before a drop).
 fn peer_config(dir: &Path, name: &str, listen: u16, connect: &[u16]) -> PathBuf {
     let connect: Vec<String> = connect.iter().map(|p| format!("\"tcp/127.0.0.1:{p}\"")).collect();
     let path = dir.join(format!("{name}.json5"));
@@ -34,7 +35,9 @@ fn peer_config(dir: &Path, name: &str, listen: u16, connect: &[u16]) -> PathBuf 
         &path,
         format!(
             "{{ mode: \"peer\", listen: {{ endpoints: [\"tcp/127.0.0.1:{listen}\"] }}, \
-             connect: {{ endpoints: [{}] }}, scouting: {{ multicast: {{ enabled: false }} }} }}\n",
+             connect: {{ endpoints: [{}] }}, scouting: {{ multicast: {{ enabled: false }} }}, \
+             transport: {{ link: {{ tx: {{ queue: {{ size: {{ data: 16 }}, \
+             congestion_control: {{ drop: {{ wait_before_drop: 20000 }} }} }} }} }} }} }}\n",
             connect.join(", ")
         ),
     )

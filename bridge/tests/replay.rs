@@ -164,9 +164,11 @@ fn replay_at_rate_one_keeps_recorded_timing() {
         assert!(l.p99_s < 5e-3, "p99 {:.3} ms (load {load:.1} on {cores} cores)", l.p99_s * 1e3);
         assert!(l.median_s < 1e-3, "median {:.3} ms", l.median_s * 1e3);
     } else {
-        eprintln!("load {load:.1} on {cores} cores: checking only median < 5 ms and max < 200 ms");
-        assert!(l.median_s < 5e-3, "median {:.3} ms", l.median_s * 1e3);
-        assert!(l.max_s < 0.2, "max {:.3} ms", l.max_s * 1e3);
+        // A pacing that is wrong (a rate of 0.9 instead of 1, say) is late by 100 ms on average
+        // over these 2 s; the scheduler of an overloaded machine is not (a 210 ms maximum was
+        // seen at load 11, so the maximum is printed, not checked).
+        eprintln!("load {load:.1} on {cores} cores: checking only median < 20 ms");
+        assert!(l.median_s < 20e-3, "median {:.3} ms", l.median_s * 1e3);
     }
 }
 

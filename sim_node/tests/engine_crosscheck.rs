@@ -27,6 +27,9 @@ struct Collect {
     power: [Vec<f64>; 2],
     side_speeds: Vec<f64>,
     piston_speeds: Vec<f64>,
+    /// Every measured impact (grain, wall index, t_start, t_end, normal speed, normal
+    /// impulse), for the optional dump.
+    impacts: Vec<(u32, usize, f64, f64, f64, f64)>,
 }
 
 impl OutputSink for Collect {
@@ -37,6 +40,14 @@ impl OutputSink for Collect {
             }
             Output::Impacts { impacts, .. } => {
                 for ev in impacts.iter().filter(|e| e.t_start_s > self.t_from) {
+                    self.impacts.push((
+                        ev.grain,
+                        ev.wall.index(),
+                        ev.t_start_s,
+                        ev.t_end_s,
+                        ev.normal_speed_mps,
+                        ev.impulse_normal_ns,
+                    ));
                     if ev.wall == WallId::BOTTOM || ev.wall == WallId::TOP {
                         self.piston_speeds.push(ev.normal_speed_mps);
                     } else {
@@ -58,6 +69,8 @@ struct Measured {
     side_speeds: Vec<f64>,
     piston_speeds: Vec<f64>,
     wall_s: f64,
+    /// (t, regime, central density ratio) every 0.25 s of the warm-up.
+    warmup_regimes: Vec<(f64, String, f64)>,
 }
 
 fn config(n: usize) -> SimConfig {
@@ -87,14 +100,31 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64) -> Measured {
     let mut inst = Instrument::new(engine, icfg, None, 5).unwrap();
     let mut sink = Collect { t_from: warmup_s, ..Collect::default() };
     let t0 = std::time::Instant::now();
+    let lo = -cfg.cell.piston_gap_m / 2.0 + cfg.cell.bottom.amplitude_m;
+    let hi = cfg.cell.piston_gap_m / 2.0 - cfg.cell.top.amplitude_m;
+    let extent = CellExtent::new(cfg.cell.width_x_m / 2.0, cfg.cell.width_y_m / 2.0, lo, hi).unwrap();
+    // The regime through the warm-up (mid-stroke snapshots every 0.25 s), to see whether a
+    // cluster forms.
+    let mut warmup_regimes = Vec::new();
+    let mut k_w = 1;
+    while 0.25 * k_w as f64 <= warmup_s + 1e-9 {
+        let t = 0.25 * k_w as f64;
+        inst.run_until(t, &mut sink).unwrap();
+        let rep = classify_regime(
+            &inst.engine().grains().pos,
+            ZRange::new(lo, hi).unwrap(),
+            &extent,
+            &RegimeConfig::default(),
+        )
+        .unwrap();
+        warmup_regimes.push((t, rep.regime.name().to_string(), rep.central_density_ratio));
+        k_w += 1;
+    }
     inst.run_until(warmup_s, &mut sink).unwrap();
     let period = 1.0 / cfg.cell.frequency_hz;
     // Snapshots at mid-stroke (phase 0 of the bottom piston: t = k T) once per period, plus
     // the half-period mid-stroke (A9: every half period at mid-stroke).
     let (mut z, mut temps, mut regimes) = (Vec::new(), Vec::new(), Vec::new());
-    let lo = -cfg.cell.piston_gap_m / 2.0 + cfg.cell.bottom.amplitude_m;
-    let hi = cfg.cell.piston_gap_m / 2.0 - cfg.cell.top.amplitude_m;
-    let extent = CellExtent::new(cfg.cell.width_x_m / 2.0, cfg.cell.width_y_m / 2.0, lo, hi).unwrap();
     let mut k = (warmup_s / (period / 2.0)).ceil() as u64;
     while (k as f64) * period / 2.0 <= warmup_s + measure_s + 1e-9 {
         inst.run_until(k as f64 * period / 2.0, &mut sink).unwrap();
@@ -111,6 +141,19 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64) -> Measured {
         k += 1;
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    if let Ok(dir) = std::env::var("CROSSCHECK_DUMP") {
+        // Raw data for offline analysis: impacts (CSV) and the pooled z values.
+        use std::fmt::Write as _;
+        let tag =
+            format!("{}/{}_n{n}_w{warmup_s}", dir, if kind == EngineKind::Dem { "dem" } else { "event" });
+        let mut csv = String::from("grain,wall,t_start_s,t_end_s,normal_speed_mps,impulse_normal_ns\n");
+        for (g, w, ts, te, v, j) in &sink.impacts {
+            writeln!(csv, "{g},{w},{ts:.9},{te:.9},{v:.9e},{j:.9e}").unwrap();
+        }
+        std::fs::write(format!("{tag}_impacts.csv"), csv).unwrap();
+        let zs: String = z.iter().map(|v| format!("{v:.9e}\n")).collect();
+        std::fs::write(format!("{tag}_z.txt"), zs).unwrap();
+    }
     Measured {
         power_w: [mean(&sink.power[0]), mean(&sink.power[1])],
         temperature_j: mean(&temps),
@@ -119,6 +162,7 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64) -> Measured {
         side_speeds: sink.side_speeds,
         piston_speeds: sink.piston_speeds,
         wall_s: t0.elapsed().as_secs_f64(),
+        warmup_regimes,
     }
 }
 
@@ -147,6 +191,12 @@ fn compare(n: usize, warmup_s: f64, measure_s: f64, each_tol: f64) -> Vec<String
     let ks_side = ks_two_sample(&dem.side_speeds, &ev.side_speeds, 0.01).unwrap();
     let ks_piston = ks_two_sample(&dem.piston_speeds, &ev.piston_speeds, 0.01).unwrap();
     let (rd, re) = (majority(&dem.regimes), majority(&ev.regimes));
+    for (name, m) in [("dem", &dem), ("event", &ev)] {
+        let w: Vec<String> =
+            m.warmup_regimes.iter().map(|(t, r, c)| format!("{t:.2} s {r} ({c:.2})")).collect();
+        println!("N={n} {name} regime during the warm-up (central density ratio): {}", w.join(", "));
+        println!("N={n} {name} regimes measured: {:?}", m.regimes);
+    }
     println!(
         "N={n} warmup={warmup_s}s measure={measure_s}s | power bottom dem {:.4e} W event {:.4e} W ({:+.1} %) | \
          top dem {:.4e} W event {:.4e} W ({:+.1} %) | T dem {:.4e} J event {:.4e} J ({:+.1} %) | regime dem {rd} \

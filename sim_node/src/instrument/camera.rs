@@ -638,54 +638,39 @@ impl Renderer {
         let inv_r2 = 1.0 / (r * r);
         let (inv_fx, inv_fy) = (1.0 / proj.fx_px_per_m, 1.0 / proj.fy_px_per_m);
         let w = w as usize;
+        // Depth of the grain's nearest point: a pixel already at or nearer than it cannot
+        // change (the surface depth depth_c − r cos θ is never below it, also after rounding).
+        let near = (depth_c - r) as f32;
         let single = c0 == c1 && r0 == r1;
-        if single {
-            // The one pixel of a sub-pixel grain: its disc test decides the shading, and a grain
-            // that misses the pixel centre is lit at full level.
-            let (row, col) = (r0, c0);
-            let dy = (row as f64 - v) * inv_fy;
-            let dx = (col as f64 - u) * inv_fx;
-            let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
-            if q < 0.0 {
-                q = 1.0;
-            }
-            let cos_theta = q.sqrt();
-            let depth = (depth_c - r * cos_theta) as f32;
-            let k = row as usize * w + col as usize;
-            if depth < self.depth[k] {
-                self.depth[k] = depth;
-                self.intensity[k] = grain_level(cos_theta) as f32;
-            }
-            return;
-        }
         for row in r0..=r1 {
             let dy = (row as f64 - v) * inv_fy;
             let base = row as usize * w;
             // The disc's chord on this row, widened by 10⁻⁶ px: the test on q below decides.
-            let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
-            let a = c0.max(ceil_i64(u - half_px));
-            let b = c1.min(floor_i64(u + half_px));
-            if a > b {
-                continue;
+            let (mut a, mut b) = (c0, c1);
+            if !single {
+                let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
+                a = a.max(ceil_i64(u - half_px));
+                b = b.min(floor_i64(u + half_px));
             }
-            let span = base + a as usize..=base + b as usize;
-            let (Some(depths), Some(levels)) =
-                (self.depth.get_mut(span.clone()), self.intensity.get_mut(span))
-            else {
-                continue;
-            };
-            // Branch-free over the span (the depth test is data-dependent and mispredicts half
-            // the time): every pixel is shaded and kept where it is inside the disc and nearer.
-            let dy2 = dy * dy;
-            for (k, (d, l)) in depths.iter_mut().zip(levels.iter_mut()).enumerate() {
-                let dx = ((a + k as i64) as f64 - u) * inv_fx;
-                let q = 1.0 - (dx * dx + dy2) * inv_r2;
-                let cos_theta = q.max(0.0).sqrt();
+            for col in a..=b {
+                if near >= self.depth[base + col as usize] {
+                    continue;
+                }
+                let dx = (col as f64 - u) * inv_fx;
+                let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
+                if q < 0.0 {
+                    if !single {
+                        continue;
+                    }
+                    q = 1.0;
+                }
+                let cos_theta = q.sqrt();
                 let depth = (depth_c - r * cos_theta) as f32;
-                let keep = q >= 0.0 && depth < *d;
-                let level = grain_level(cos_theta) as f32;
-                *d = if keep { depth } else { *d };
-                *l = if keep { level } else { *l };
+                let k = base + col as usize;
+                if depth < self.depth[k] {
+                    self.depth[k] = depth;
+                    self.intensity[k] = grain_level(cos_theta) as f32;
+                }
             }
         }
     }

@@ -73,7 +73,10 @@ struct Measured {
     warmup_regimes: Vec<(f64, String, f64)>,
 }
 
-fn config(n: usize) -> SimConfig {
+/// Seed of the cross-check runs.
+const SEED: u64 = 11;
+
+fn config(n: usize, seed: u64) -> SimConfig {
     let mut c = CellPreset::SpaceGrainsMain {
         n,
         piston_gap_m: 0.040,
@@ -83,12 +86,12 @@ fn config(n: usize) -> SimConfig {
     }
     .config();
     c.integration.steps_per_contact = Fidelity::Fast.steps_per_contact();
-    c.seed = 11;
+    c.seed = seed;
     c
 }
 
-fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64) -> Measured {
-    let cfg = config(n);
+fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64, seed: u64) -> Measured {
+    let cfg = config(n, seed);
     let engine: Box<dyn Engine> = match kind {
         EngineKind::Dem => Box::new(SoftSphereEngine::new(cfg.clone()).unwrap()),
         EngineKind::Event => Box::new(EventEngine::new(cfg.clone()).unwrap()),
@@ -181,8 +184,8 @@ fn majority(r: &[String]) -> String {
 /// `each_tol`: tolerance on each piston's power; the mean of the two pistons (statistically
 /// equal in this symmetric cell) must always agree within 10 %.
 fn compare(n: usize, warmup_s: f64, measure_s: f64, each_tol: f64) -> Vec<String> {
-    let dem = run(EngineKind::Dem, n, warmup_s, measure_s);
-    let ev = run(EngineKind::Event, n, warmup_s, measure_s);
+    let dem = run(EngineKind::Dem, n, warmup_s, measure_s, SEED);
+    let ev = run(EngineKind::Event, n, warmup_s, measure_s, SEED);
     let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(1e-300);
     let mut bad = Vec::new();
     let p = [rel(dem.power_w[0], ev.power_w[0]), rel(dem.power_w[1], ev.power_w[1])];
@@ -283,4 +286,50 @@ fn event_engine_matches_soft_spheres_long_run() {
         bad.extend(compare(n, w, m, 0.10));
     }
     assert!(bad.is_empty(), "{bad:#?}");
+}
+
+/// Seed-to-seed spread of one engine (ignored; env `CROSSCHECK_ENGINE` = dem | event,
+/// `CROSSCHECK_SEEDS`, and the grain count and times as above): the side-wall impact-speed
+/// KS statistic between runs of the *same* engine from different seeds, the scale against
+/// which the cross-engine statistic is read (impacts of one run are correlated, so the KS
+/// test's n overstates the independent samples). Prints, checks nothing.
+#[test]
+#[ignore]
+fn impact_speed_spread_between_seeds() {
+    let kind = match std::env::var("CROSSCHECK_ENGINE").as_deref() {
+        Ok("dem") => EngineKind::Dem,
+        _ => EngineKind::Event,
+    };
+    let seeds: Vec<u64> = std::env::var("CROSSCHECK_SEEDS")
+        .unwrap_or_else(|_| "11,12,13,14".into())
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let n: usize = std::env::var("CROSSCHECK_N").ok().and_then(|s| s.parse().ok()).unwrap_or(2500);
+    let w: f64 = std::env::var("CROSSCHECK_WARMUP_S").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let m: f64 = std::env::var("CROSSCHECK_MEASURE_S").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let runs: Vec<Measured> = seeds.iter().map(|&s| run(kind, n, w, m, s)).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    for (s, r) in seeds.iter().zip(&runs) {
+        println!(
+            "{kind:?} N={n} seed={s}: power {:.4e} {:.4e} W, T {:.4e} J, side-wall impacts {} mean speed {:.5} m/s, \
+             regime {}",
+            r.power_w[0],
+            r.power_w[1],
+            r.temperature_j,
+            r.side_speeds.len(),
+            mean(&r.side_speeds),
+            majority(&r.regimes)
+        );
+    }
+    for a in 0..runs.len() {
+        for b in a + 1..runs.len() {
+            let ks = ks_two_sample(&runs[a].side_speeds, &runs[b].side_speeds, 0.01).unwrap();
+            let kz = ks_two_sample(&runs[a].z, &runs[b].z, 0.01).unwrap();
+            println!(
+                "{kind:?} N={n} seeds {} vs {}: KS side-wall speeds D = {:.4} crit {:.4} p = {:.3}; KS z D = {:.4} p = {:.3}",
+                seeds[a], seeds[b], ks.d, ks.critical_d, ks.p_value, kz.d, kz.p_value
+            );
+        }
+    }
 }

@@ -63,7 +63,7 @@ struct Args {
 }
 
 /// FNV-1a over the bits of every grain's state.
-fn state_hash(e: &SoftSphereEngine) -> u64 {
+fn state_hash(e: &dyn Engine) -> u64 {
     let g = e.grains();
     let words = g
         .pos
@@ -110,6 +110,9 @@ fn bench_event(args: &Args, n: usize) -> Result<()> {
         st.tc_elastic - before.tc_elastic,
         e.memory_bytes() / n.max(1),
     );
+    if args.state_hash {
+        println!("state_hash engine=event N={n} hash={:016x}", state_hash(&e));
+    }
     Ok(())
 }
 

@@ -125,6 +125,9 @@ pub struct EventEngine {
     t_now: f64,
     dirty: bool,
     a_bound: [f64; 2],
+    /// Highest z the bottom piston face and lowest z the top face can reach, queued ramps
+    /// included (opposed pistons; ±∞ for the moving box, whose faces are always searched).
+    piston_reach_m: [f64; 2],
     pulses: Vec<Pulse>,
     wall_impulse_ns: Vec<Vector3<f64>>,
     impacts: Vec<ImpactEvent>,
@@ -206,6 +209,7 @@ impl EventEngine {
             t_now: 0.0,
             dirty: true,
             a_bound: [0.0; 2],
+            piston_reach_m: [f64::INFINITY, f64::NEG_INFINITY],
             pulses: Vec::new(),
             wall_impulse_ns: vec![Vector3::zeros(); nwalls],
             impacts: Vec::new(),
@@ -245,7 +249,7 @@ impl EventEngine {
     /// Bytes of engine state (grains, calendar, cells), approximately.
     pub fn memory_bytes(&self) -> usize {
         self.g.memory_bytes()
-            + self.cal.len() * std::mem::size_of::<Event>()
+            + self.cal.len() * Calendar::slot_bytes()
             + self.grid.memory_bytes()
             + self.g.len() * (8 + 8 + 8 + 4 + 4 + 4)
     }
@@ -261,6 +265,11 @@ impl EventEngine {
             [self.walls.bottom.acceleration_bound_mps2(), self.walls.top.acceleration_bound_mps2()];
         if self.walls.motion == CellMotion::WholeBox {
             self.a_bound[1] = self.a_bound[0];
+            self.piston_reach_m = [f64::INFINITY, f64::NEG_INFINITY];
+        } else {
+            let (b, t) = (&self.walls.bottom, &self.walls.top);
+            self.piston_reach_m =
+                [b.rest_m() + b.max_excursion_m().abs(), t.rest_m() - t.max_excursion_m().abs()];
         }
     }
 
@@ -354,7 +363,26 @@ impl EventEngine {
         // Walls.
         let walls = &self.walls;
         let a_box = if walls.motion == CellMotion::WholeBox { self.a_bound[0] } else { 0.0 };
+        // The centre stays in its cell [lo, hi] until own_t (a crossing is an own event), so a
+        // fixed side wall or a piston beyond the cell's reach cannot be touched before then:
+        // its search is skipped (it could only find nothing). The margin covers a centre a
+        // rounding error outside the cell just after a crossing.
+        let margin = tol + 1e-9 * r;
+        let (x_lo, x_hi, ..) = self.grid.bounds(0, c[0]);
+        let (y_lo, y_hi, ..) = self.grid.bounds(1, c[1]);
+        let (z_lo, z_hi, ..) = self.grid.bounds(2, c[2]);
+        let out_of_reach = [
+            z_lo - r - self.piston_reach_m[0],
+            self.piston_reach_m[1] - z_hi - r,
+            x_lo + walls.half_x_m - r,
+            walls.half_x_m - x_hi - r,
+            y_lo + walls.half_y_m - r,
+            walls.half_y_m - y_hi - r,
+        ];
         for w in 0..walls.count() {
+            if out_of_reach.get(w).is_some_and(|&gap| gap > margin) {
+                continue;
+            }
             let m = match w {
                 0 => gb.z + self.a_bound[0],
                 1 => gb.z + self.a_bound[1],
@@ -430,7 +458,7 @@ impl EventEngine {
     /// Processes the next valid event if it is due at or before `t_limit`; returns its kind.
     fn process_next(&mut self, t_limit: f64) -> Result<Option<EventKind>, EngineError> {
         loop {
-            let Some(ev) = self.cal.peek().copied() else { return Ok(None) };
+            let Some(ev) = self.cal.peek() else { return Ok(None) };
             if ev.t_s > t_limit {
                 return Ok(None);
             }

@@ -8,12 +8,19 @@
 //! * the regime (KS z-uniformity test over the constraint-free zone, PHYSICS.md A9);
 //! * z-profiles: two-sample KS at α = 0.01 on the pooled snapshot z values (snapshots one
 //!   drive period apart, at the same phase, so they are close to independent);
-//! * side-wall impact normal-speed distributions: two-sample KS at α = 0.01.
+//! * side-wall impact normal-speed distributions. In CI (one seed per engine): two-sample
+//!   KS at α = 0.01. In the long run: a permutation test over several seeds per engine
+//!   ([`permutation_ks`]), because the impacts of one run are correlated and the plain KS
+//!   test already rejects two runs of the *same* engine from different seeds about half the
+//!   time from N = 2500 on (docs/decisions/0005-event-driven-engine.md).
 //!
 //! CI size: N = 400, 0.5 s warm-up, 1 s measured, fast DEM fidelity. The long documented
 //! run (`CROSSCHECK_N=1000,2500,3500,5000 CROSSCHECK_WARMUP_S=… CROSSCHECK_MEASURE_S=…
-//! cargo test --release -p sim_node --test engine_crosscheck -- --ignored --nocapture`)
-//! prints the same table for the issue's grain counts.
+//! CROSSCHECK_DEM_SEEDS=11,12,13 CROSSCHECK_EVENT_SEEDS=11,12,13,14,15,16
+//! cargo test -p sim_node --test engine_crosscheck -- --ignored --nocapture
+//! event_engine_matches_soft_spheres_long_run`) prints the same table for the issue's grain
+//! counts, the regime through the warm-up, and the per-seed figures. `CROSSCHECK_DUMP=DIR`
+//! writes every measured impact (CSV) and the pooled z values of each run into DIR.
 #![allow(clippy::unwrap_used)]
 
 use sim_node::diagnostics::{classify_regime, ks_two_sample, CellExtent, RegimeConfig, ZRange};
@@ -147,8 +154,8 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64, seed: u64) -> 
     if let Ok(dir) = std::env::var("CROSSCHECK_DUMP") {
         // Raw data for offline analysis: impacts (CSV) and the pooled z values.
         use std::fmt::Write as _;
-        let tag =
-            format!("{}/{}_n{n}_w{warmup_s}", dir, if kind == EngineKind::Dem { "dem" } else { "event" });
+        let name = if kind == EngineKind::Dem { "dem" } else { "event" };
+        let tag = format!("{dir}/{name}_n{n}_w{warmup_s}_s{seed}");
         let mut csv = String::from("grain,wall,t_start_s,t_end_s,normal_speed_mps,impulse_normal_ns\n");
         for (g, w, ts, te, v, j) in &sink.impacts {
             writeln!(csv, "{g},{w},{ts:.9},{te:.9},{v:.9e},{j:.9e}").unwrap();
@@ -180,12 +187,74 @@ fn majority(r: &[String]) -> String {
     best.1
 }
 
-/// Runs both engines and returns the failures (empty when every check holds).
-/// `each_tol`: tolerance on each piston's power; the mean of the two pistons (statistically
-/// equal in this symmetric cell) must always agree within 10 %.
-fn compare(n: usize, warmup_s: f64, measure_s: f64, each_tol: f64) -> Vec<String> {
-    let dem = run(EngineKind::Dem, n, warmup_s, measure_s, SEED);
-    let ev = run(EngineKind::Event, n, warmup_s, measure_s, SEED);
+/// Side-wall impact speeds: a permutation test on the KS distances between runs. The
+/// impacts of one run are not independent (the same grains, one realisation of the density
+/// and temperature fields over the window), so a two-sample KS test between two runs of the
+/// *same* engine from different seeds already rejects at α = 0.01 about half the time at
+/// N ≥ 2500 (docs/decisions/0005). Under "both engines sample one distribution" the engine
+/// labels are exchangeable: the statistic (mean KS D between runs of different engines)
+/// − (mean D between runs of the same engine) is compared with its value under every
+/// relabelling of the runs. Returns (statistic, p, cross-engine Ds, same-engine Ds, labellings).
+fn permutation_ks(dem: &[&[f64]], ev: &[&[f64]]) -> (f64, f64, Vec<f64>, Vec<f64>, usize) {
+    let all: Vec<&[f64]> = dem.iter().chain(ev).copied().collect();
+    let k = all.len();
+    let mut d = vec![vec![0.0; k]; k];
+    for a in 0..k {
+        for b in a + 1..k {
+            let v = ks_two_sample(all[a], all[b], 0.01).unwrap().d;
+            d[a][b] = v;
+            d[b][a] = v;
+        }
+    }
+    let stat = |is_dem: &[bool]| {
+        let (mut cross, mut within) = (Vec::new(), Vec::new());
+        for a in 0..k {
+            for b in a + 1..k {
+                if is_dem[a] == is_dem[b] {
+                    within.push(d[a][b])
+                } else {
+                    cross.push(d[a][b])
+                }
+            }
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        (mean(&cross) - mean(&within), cross, within)
+    };
+    let labels: Vec<bool> = (0..k).map(|i| i < dem.len()).collect();
+    let (s0, cross, within) = stat(&labels);
+    // Every choice of dem.len() runs out of k (C(9, 3) = 84 for 3 + 6 runs).
+    let (mut at_least, mut total) = (0usize, 0usize);
+    for mask in 0u32..(1 << k) {
+        if mask.count_ones() as usize != dem.len() {
+            continue;
+        }
+        let lab: Vec<bool> = (0..k).map(|i| mask & (1 << i) != 0).collect();
+        total += 1;
+        if stat(&lab).0 >= s0 - 1e-12 {
+            at_least += 1;
+        }
+    }
+    (s0, at_least as f64 / total as f64, cross, within, total)
+}
+
+/// Runs both engines (the first seed of each list for the single-run comparisons, every
+/// seed for the side-wall permutation test) and returns the failures (empty when every
+/// check holds). `each_tol`: tolerance on each piston's power; the mean of the two pistons
+/// (statistically equal in this symmetric cell) must always agree within 10 %. With a single
+/// seed per engine (the CI size) the side-wall speeds take the plain two-sample KS test.
+fn compare(
+    n: usize,
+    warmup_s: f64,
+    measure_s: f64,
+    each_tol: f64,
+    dem_seeds: &[u64],
+    ev_seeds: &[u64],
+) -> Vec<String> {
+    let dem_runs: Vec<Measured> =
+        dem_seeds.iter().map(|&s| run(EngineKind::Dem, n, warmup_s, measure_s, s)).collect();
+    let ev_runs: Vec<Measured> =
+        ev_seeds.iter().map(|&s| run(EngineKind::Event, n, warmup_s, measure_s, s)).collect();
+    let (dem, ev) = (&dem_runs[0], &ev_runs[0]);
     let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(1e-300);
     let mut bad = Vec::new();
     let p = [rel(dem.power_w[0], ev.power_w[0]), rel(dem.power_w[1], ev.power_w[1])];
@@ -194,7 +263,7 @@ fn compare(n: usize, warmup_s: f64, measure_s: f64, each_tol: f64) -> Vec<String
     let ks_side = ks_two_sample(&dem.side_speeds, &ev.side_speeds, 0.01).unwrap();
     let ks_piston = ks_two_sample(&dem.piston_speeds, &ev.piston_speeds, 0.01).unwrap();
     let (rd, re) = (majority(&dem.regimes), majority(&ev.regimes));
-    for (name, m) in [("dem", &dem), ("event", &ev)] {
+    for (name, m) in [("dem", dem), ("event", ev)] {
         let w: Vec<String> =
             m.warmup_regimes.iter().map(|(t, r, c)| format!("{t:.2} s {r} ({c:.2})")).collect();
         println!("N={n} {name} regime during the warm-up (central density ratio): {}", w.join(", "));
@@ -251,7 +320,44 @@ fn compare(n: usize, warmup_s: f64, measure_s: f64, each_tol: f64) -> Vec<String
     if rd == "gas" && kz.rejects {
         bad.push(format!("N = {n}: z-profiles differ (KS D = {:.4} > {:.4})", kz.d, kz.critical_d));
     }
-    if ks_side.rejects {
+    let ensemble = dem_runs.len() + ev_runs.len() > 2;
+    if ensemble {
+        let ds: Vec<&[f64]> = dem_runs.iter().map(|m| m.side_speeds.as_slice()).collect();
+        let es: Vec<&[f64]> = ev_runs.iter().map(|m| m.side_speeds.as_slice()).collect();
+        let (s0, pv, cross, within, total) = permutation_ks(&ds, &es);
+        let f = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" ");
+        println!(
+            "N={n} side-wall speeds over seeds dem {dem_seeds:?} event {ev_seeds:?}: KS D between engines [{}], \
+             within an engine [{}]; mean(cross) - mean(within) = {s0:+.4}, permutation p = {pv:.3} ({total} labellings)",
+            f(&cross),
+            f(&within)
+        );
+        for (name, runs) in [("dem", &dem_runs), ("event", &ev_runs)] {
+            let m: Vec<String> = runs
+                .iter()
+                .map(|r| {
+                    let v = &r.side_speeds;
+                    format!("{:.5}", v.iter().sum::<f64>() / v.len().max(1) as f64)
+                })
+                .collect();
+            let pw: Vec<String> =
+                runs.iter().map(|r| format!("{:.4e}", 0.5 * (r.power_w[0] + r.power_w[1]))).collect();
+            let tg: Vec<String> = runs.iter().map(|r| format!("{:.4e}", r.temperature_j)).collect();
+            println!(
+                "N={n} {name} per seed: mean side-wall speed [{}] m/s, mean power [{}] W, T [{}] J",
+                m.join(" "),
+                pw.join(" "),
+                tg.join(" ")
+            );
+        }
+        // α = 0.05: with 3 + 6 runs the smallest attainable p is 1/84.
+        if total >= 20 && pv < 0.05 {
+            bad.push(format!(
+                "N = {n}: side-wall impact speeds differ between engines beyond the seed-to-seed spread \
+                 (permutation p = {pv:.3})"
+            ));
+        }
+    } else if ks_side.rejects {
         bad.push(format!(
             "N = {n}: side-wall impact speeds differ (KS D = {:.4} > {:.4})",
             ks_side.d, ks_side.critical_d
@@ -265,7 +371,7 @@ fn event_engine_matches_soft_spheres_on_the_main_cell_at_ci_size() {
     // At N = 400 over ten periods one piston's mean power fluctuates by ~10 % between seeds
     // (the two pistons of one DEM run differ by that much), so each piston gets 20 % here and
     // their mean the issue's 10 %; the long run applies 10 % to each.
-    let bad = compare(400, 0.5, 1.0, 0.20);
+    let bad = compare(400, 0.5, 1.0, 0.20, &[SEED], &[SEED]);
     assert!(bad.is_empty(), "{bad:#?}");
 }
 
@@ -281,9 +387,18 @@ fn event_engine_matches_soft_spheres_long_run() {
         .collect();
     let w: f64 = std::env::var("CROSSCHECK_WARMUP_S").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
     let m: f64 = std::env::var("CROSSCHECK_MEASURE_S").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let seeds = |var: &str, default: &str| -> Vec<u64> {
+        std::env::var(var)
+            .unwrap_or_else(|_| default.into())
+            .split(',')
+            .filter_map(|s| s.trim().parse().ok())
+            .collect()
+    };
+    let dem_seeds = seeds("CROSSCHECK_DEM_SEEDS", "11,12,13");
+    let ev_seeds = seeds("CROSSCHECK_EVENT_SEEDS", "11,12,13,14,15,16");
     let mut bad = Vec::new();
     for n in ns {
-        bad.extend(compare(n, w, m, 0.10));
+        bad.extend(compare(n, w, m, 0.10, &dem_seeds, &ev_seeds));
     }
     assert!(bad.is_empty(), "{bad:#?}");
 }
@@ -332,4 +447,33 @@ fn impact_speed_spread_between_seeds() {
             );
         }
     }
+}
+
+/// The permutation test rejects runs of one engine drawn from a distribution scaled by 5 %
+/// (p = 1/84, the smallest possible) and accepts runs that all sample one distribution.
+#[test]
+fn permutation_ks_detects_a_scale_shift_and_accepts_exchangeable_runs() {
+    // Exponential samples from a 64-bit LCG: one independent stream per run.
+    let sample = |seed: u64, scale: f64| -> Vec<f64> {
+        let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        (0..5000)
+            .map(|_| {
+                x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                let u = ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+                -scale * u.ln()
+            })
+            .collect()
+    };
+    fn refs(v: &[Vec<f64>]) -> Vec<&[f64]> {
+        v.iter().map(Vec::as_slice).collect()
+    }
+    let ev: Vec<Vec<f64>> = (0..6).map(|s| sample(100 + s, 1.0)).collect();
+    let ev_refs: Vec<&[f64]> = ev.iter().map(Vec::as_slice).collect();
+    let shifted: Vec<Vec<f64>> = (0..3).map(|s| sample(200 + s, 1.05)).collect();
+    let same: Vec<Vec<f64>> = (0..3).map(|s| sample(300 + s, 1.0)).collect();
+    let (_, p_shift, _, _, total) = permutation_ks(&refs(&shifted), &ev_refs);
+    assert_eq!(total, 84);
+    assert!(p_shift <= 1.0 / 84.0 + 1e-12, "p = {p_shift}");
+    let (_, p_same, _, _, _) = permutation_ks(&refs(&same), &ev_refs);
+    assert!(p_same > 0.05, "p = {p_same}");
 }

@@ -426,6 +426,12 @@ fn impact_speed_spread_between_seeds() {
     let runs: Vec<Measured> = seeds.iter().map(|&s| run(kind, n, w, m, s)).collect();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     for (s, r) in seeds.iter().zip(&runs) {
+        let w: Vec<String> =
+            r.warmup_regimes.iter().map(|(t, g, c)| format!("{t:.2} s {g} ({c:.2})")).collect();
+        println!(
+            "{kind:?} N={n} seed={s} regime during the warm-up (central density ratio): {}",
+            w.join(", ")
+        );
         println!(
             "{kind:?} N={n} seed={s}: power {:.4e} {:.4e} W, T {:.4e} J, side-wall impacts {} mean speed {:.5} m/s, \
              regime {}",

@@ -366,11 +366,16 @@ impl EventEngine {
         // The centre stays in its cell [lo, hi] until own_t (a crossing is an own event), so a
         // fixed side wall or a piston beyond the cell's reach cannot be touched before then:
         // its search is skipped (it could only find nothing). The margin covers a centre a
-        // rounding error outside the cell just after a crossing.
+        // rounding error outside the cell just after a crossing; an outer cell is open on
+        // its outer side (a grain beyond the grid is clamped into it).
         let margin = tol + 1e-9 * r;
-        let (x_lo, x_hi, ..) = self.grid.bounds(0, c[0]);
-        let (y_lo, y_hi, ..) = self.grid.bounds(1, c[1]);
-        let (z_lo, z_hi, ..) = self.grid.bounds(2, c[2]);
+        let open_bounds = |axis: usize| {
+            let (lo, hi, outer_lo, outer_hi) = self.grid.bounds(axis, c[axis]);
+            (if outer_lo { f64::NEG_INFINITY } else { lo }, if outer_hi { f64::INFINITY } else { hi })
+        };
+        let (x_lo, x_hi) = open_bounds(0);
+        let (y_lo, y_hi) = open_bounds(1);
+        let (z_lo, z_hi) = open_bounds(2);
         let out_of_reach = [
             z_lo - r - self.piston_reach_m[0],
             self.piston_reach_m[1] - z_hi - r,

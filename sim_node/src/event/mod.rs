@@ -117,6 +117,8 @@ pub struct EventEngine {
     last_coll_s: Vec<f64>,
     last_partner: Vec<u32>,
     counter: Vec<u32>,
+    /// Time of each grain's own next event (crossing, wall or recheck) as last scheduled.
+    own_t: Vec<f64>,
     grid: Grid,
     cal: Calendar,
     gravity: GravityTrack,
@@ -201,6 +203,7 @@ impl EventEngine {
             last_coll_s: vec![f64::NEG_INFINITY; n],
             last_partner: vec![u32::MAX; n],
             counter: vec![0; n],
+            own_t: vec![f64::NEG_INFINITY; n],
             grid,
             cal: Calendar::default(),
             gravity: GravityTrack::none(),
@@ -406,9 +409,13 @@ impl EventEngine {
             }
         }
         self.cal.push(own_t, i as u32, ci, own);
-        // Pairs that collide before i's own next event.
+        self.own_t[i] = own_t;
+        // Pairs that collide before i's own next event, and not after j's: j's own event
+        // (pushed before this one, so first at equal times) or an earlier event of j changes
+        // j's counter first, so such a pair event could only be popped as stale.
         let xi = x + v * (t - tl);
-        let (g, t_loc, counter, cal) = (&self.g, &self.t_loc, &self.counter, &mut self.cal);
+        let (g, t_loc, counter, own_ts, cal) =
+            (&self.g, &self.t_loc, &self.counter, &self.own_t, &mut self.cal);
         self.grid.for_each_near(c, |j| {
             let ju = j as usize;
             if ju == i {
@@ -417,7 +424,7 @@ impl EventEngine {
             let xj = g.pos[ju] + g.vel[ju] * (t - t_loc[ju]);
             if let Some(d) = pair_time(xi - xj, v - g.vel[ju], r + g.radius[ju]) {
                 let tp = t + d;
-                if tp <= own_t {
+                if tp <= own_t && tp < own_ts[ju] {
                     cal.push(tp, i as u32, ci, EventKind::Pair { j, count_j: counter[ju] });
                 }
             }

@@ -117,6 +117,8 @@ pub struct EventEngine {
     last_coll_s: Vec<f64>,
     last_partner: Vec<u32>,
     counter: Vec<u32>,
+    /// Time of each grain's own next event (crossing, wall or recheck) as last scheduled.
+    own_t: Vec<f64>,
     grid: Grid,
     cal: Calendar,
     gravity: GravityTrack,
@@ -125,6 +127,9 @@ pub struct EventEngine {
     t_now: f64,
     dirty: bool,
     a_bound: [f64; 2],
+    /// Highest z the bottom piston face and lowest z the top face can reach, queued ramps
+    /// included (opposed pistons; ±∞ for the moving box, whose faces are always searched).
+    piston_reach_m: [f64; 2],
     pulses: Vec<Pulse>,
     wall_impulse_ns: Vec<Vector3<f64>>,
     impacts: Vec<ImpactEvent>,
@@ -198,6 +203,7 @@ impl EventEngine {
             last_coll_s: vec![f64::NEG_INFINITY; n],
             last_partner: vec![u32::MAX; n],
             counter: vec![0; n],
+            own_t: vec![f64::NEG_INFINITY; n],
             grid,
             cal: Calendar::default(),
             gravity: GravityTrack::none(),
@@ -206,6 +212,7 @@ impl EventEngine {
             t_now: 0.0,
             dirty: true,
             a_bound: [0.0; 2],
+            piston_reach_m: [f64::INFINITY, f64::NEG_INFINITY],
             pulses: Vec::new(),
             wall_impulse_ns: vec![Vector3::zeros(); nwalls],
             impacts: Vec::new(),
@@ -245,7 +252,7 @@ impl EventEngine {
     /// Bytes of engine state (grains, calendar, cells), approximately.
     pub fn memory_bytes(&self) -> usize {
         self.g.memory_bytes()
-            + self.cal.len() * std::mem::size_of::<Event>()
+            + self.cal.len() * Calendar::slot_bytes()
             + self.grid.memory_bytes()
             + self.g.len() * (8 + 8 + 8 + 4 + 4 + 4)
     }
@@ -261,6 +268,11 @@ impl EventEngine {
             [self.walls.bottom.acceleration_bound_mps2(), self.walls.top.acceleration_bound_mps2()];
         if self.walls.motion == CellMotion::WholeBox {
             self.a_bound[1] = self.a_bound[0];
+            self.piston_reach_m = [f64::INFINITY, f64::NEG_INFINITY];
+        } else {
+            let (b, t) = (&self.walls.bottom, &self.walls.top);
+            self.piston_reach_m =
+                [b.rest_m() + b.max_excursion_m().abs(), t.rest_m() - t.max_excursion_m().abs()];
         }
     }
 
@@ -354,7 +366,31 @@ impl EventEngine {
         // Walls.
         let walls = &self.walls;
         let a_box = if walls.motion == CellMotion::WholeBox { self.a_bound[0] } else { 0.0 };
+        // The centre stays in its cell [lo, hi] until own_t (a crossing is an own event), so a
+        // fixed side wall or a piston beyond the cell's reach cannot be touched before then:
+        // its search is skipped (it could only find nothing). The margin covers a centre a
+        // rounding error outside the cell just after a crossing; an outer cell is open on
+        // its outer side (a grain beyond the grid is clamped into it).
+        let margin = tol + 1e-9 * r;
+        let open_bounds = |axis: usize| {
+            let (lo, hi, outer_lo, outer_hi) = self.grid.bounds(axis, c[axis]);
+            (if outer_lo { f64::NEG_INFINITY } else { lo }, if outer_hi { f64::INFINITY } else { hi })
+        };
+        let (x_lo, x_hi) = open_bounds(0);
+        let (y_lo, y_hi) = open_bounds(1);
+        let (z_lo, z_hi) = open_bounds(2);
+        let out_of_reach = [
+            z_lo - r - self.piston_reach_m[0],
+            self.piston_reach_m[1] - z_hi - r,
+            x_lo + walls.half_x_m - r,
+            walls.half_x_m - x_hi - r,
+            y_lo + walls.half_y_m - r,
+            walls.half_y_m - y_hi - r,
+        ];
         for w in 0..walls.count() {
+            if out_of_reach.get(w).is_some_and(|&gap| gap > margin) {
+                continue;
+            }
             let m = match w {
                 0 => gb.z + self.a_bound[0],
                 1 => gb.z + self.a_bound[1],
@@ -373,9 +409,13 @@ impl EventEngine {
             }
         }
         self.cal.push(own_t, i as u32, ci, own);
-        // Pairs that collide before i's own next event.
+        self.own_t[i] = own_t;
+        // Pairs that collide before i's own next event, and not after j's: j's own event
+        // (pushed before this one, so first at equal times) or an earlier event of j changes
+        // j's counter first, so such a pair event could only be popped as stale.
         let xi = x + v * (t - tl);
-        let (g, t_loc, counter, cal) = (&self.g, &self.t_loc, &self.counter, &mut self.cal);
+        let (g, t_loc, counter, own_ts, cal) =
+            (&self.g, &self.t_loc, &self.counter, &self.own_t, &mut self.cal);
         self.grid.for_each_near(c, |j| {
             let ju = j as usize;
             if ju == i {
@@ -384,7 +424,7 @@ impl EventEngine {
             let xj = g.pos[ju] + g.vel[ju] * (t - t_loc[ju]);
             if let Some(d) = pair_time(xi - xj, v - g.vel[ju], r + g.radius[ju]) {
                 let tp = t + d;
-                if tp <= own_t {
+                if tp <= own_t && tp < own_ts[ju] {
                     cal.push(tp, i as u32, ci, EventKind::Pair { j, count_j: counter[ju] });
                 }
             }
@@ -430,7 +470,7 @@ impl EventEngine {
     /// Processes the next valid event if it is due at or before `t_limit`; returns its kind.
     fn process_next(&mut self, t_limit: f64) -> Result<Option<EventKind>, EngineError> {
         loop {
-            let Some(ev) = self.cal.peek().copied() else { return Ok(None) };
+            let Some(ev) = self.cal.peek() else { return Ok(None) };
             if ev.t_s > t_limit {
                 return Ok(None);
             }

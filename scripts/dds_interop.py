@@ -13,9 +13,11 @@ Run it inside the loopback-only namespace (scripts/netns.sh) while `sim_node run
 3. sends bad commands (NaN amplitude, amplitude beyond the envelope, unknown piston, a
    malformed payload) and sees each rejected with a reason;
 4. calls the drive/set service (rmw_cyclonedds request/reply header) and checks the response;
-5. optionally (--flood-s S --flood-rate R) sends R commands per second for S seconds and
-   checks that every one is acknowledged.
-
+5. optionally (--flood-s S --flood-rate R) sends R commands per second for S seconds (every
+   tenth bad: beyond the envelope, NaN, unknown piston, infinite frequency, negative ramp, in
+   turn) and checks the ack of each: valid ones accepted, bad ones rejected with a reason that
+   names the faulty field. The commands are serialised by Cyclone beforehand and written with
+   Cyclone's C writer, so the loop keeps 10 000/s on a loaded two-core machine.
 Prints one JSON summary line; exit code 0 when every check held, 1 otherwise.
 """
 
@@ -26,7 +28,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from cyclonedds.core import Qos, Policy
+from cyclonedds._clayer import ddspy_take, ddspy_write
+from cyclonedds.core import InstanceState, Policy, Qos, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
@@ -196,6 +199,113 @@ class Checks:
         return ok
 
 
+# The bad commands of the flood, in turn: (what is wrong, the field the reason must name).
+FLOOD_BAD = (
+    ("amplitude beyond the envelope", "amplitude_m",
+     lambda cid, m: DriveCommand(id=cid, piston=2, amplitude_m=1.0, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)),
+    ("NaN amplitude", "amplitude_m",
+     lambda cid, m: DriveCommand(id=cid, piston=2, amplitude_m=float("nan"), frequency_hz=10.0,
+                                 phase_rad=0.0, ramp_s=0.0)),
+    ("unknown piston", "piston",
+     lambda cid, m: DriveCommand(id=cid, piston=9, amplitude_m=m, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)),
+    ("infinite frequency", "frequency_hz",
+     lambda cid, m: DriveCommand(id=cid, piston=2, amplitude_m=m, frequency_hz=float("inf"),
+                                 phase_rad=0.0, ramp_s=0.0)),
+    ("negative ramp", "ramp_s",
+     lambda cid, m: DriveCommand(id=cid, piston=2, amplitude_m=m, frequency_hz=10.0, phase_rad=0.0, ramp_s=-1.0)),
+)
+
+FLOOD_FIRST_ID = 100000
+
+
+def run_flood(args, cmd_w, ack_r, target_m, acks, ack_times, pump):
+    """Sends args.flood_rate commands/s for args.flood_s s (ids from FLOOD_FIRST_ID; every
+    tenth is bad, FLOOD_BAD in turn) and checks the verdict of each ack. Returns the figures."""
+    first = FLOOD_FIRST_ID
+    n = int(args.flood_s * args.flood_rate)
+    expect = {}  # id -> None (valid) or the field the rejection must name
+    kind = {}  # id of a bad command -> what is wrong with it
+    wire = []
+    for k in range(n):
+        cid = first + k
+        if k % 10 == 9:
+            what, field, make = FLOOD_BAD[(k // 10) % len(FLOOD_BAD)]
+            c = make(cid, target_m)
+            expect[cid] = field
+            kind[cid] = what
+        else:
+            # The setting in force again, taking effect at once (no step, no queued ramp).
+            c = DriveCommand(id=cid, piston=2, amplitude_m=target_m, frequency_hz=10.0,
+                             phase_rad=float("nan"), ramp_s=0.0)
+            expect[cid] = None
+        ser = c.serialize()
+        wire.append(ser.ljust((len(ser) + 3) & ~3, b"\0"))  # as DataWriter.write pads it
+    raw_acks = []  # (bytes, monotonic time taken)
+    mask = SampleState.Any | ViewState.Any | InstanceState.Any
+
+    def take_acks():
+        got = ddspy_take(ack_r._ref, mask, 100000)
+        if isinstance(got, int):
+            raise RuntimeError(f"ddspy_take on drive/ack: {got}")
+        now = time.monotonic()
+        raw_acks.extend((data, now) for data, info in got if info.valid_data)
+
+    pump()  # whatever arrived before
+    write_errors = 0
+    t0 = time.monotonic()
+    k = 0
+    max_behind = 0
+    while k < n:
+        # Everything due by now (R per second from t0), then the acks, then sleep to the next ms.
+        due = min(n, int((time.monotonic() - t0) * args.flood_rate) + 1)
+        max_behind = max(max_behind, due - k)
+        while k < due:
+            if ddspy_write(cmd_w._ref, wire[k]) < 0:
+                write_errors += 1
+            k += 1
+        take_acks()
+        nxt = t0 + (k + 1) / args.flood_rate
+        pause = min(nxt - time.monotonic(), 0.001)
+        if pause > 0:
+            time.sleep(pause)
+    send_s = time.monotonic() - t0
+    limit = time.monotonic() + max(30.0, args.flood_s * 3)
+    # Until an ack per command has come (ids are checked after decoding) and 0.5 s more
+    # brought nothing, or the time limit.
+    while time.monotonic() < limit:
+        take_acks()
+        if len(raw_acks) >= n and time.monotonic() - raw_acks[-1][1] > 0.5:
+            break
+        time.sleep(0.01)
+    take_acks()
+    t_decode = time.monotonic()
+    for data, t in raw_acks:
+        a = CommandAck.deserialize(data)
+        acks.setdefault(a.id, []).append(a)
+        ack_times.setdefault(a.id, t)
+    decode_s = time.monotonic() - t_decode
+    answered = [i for i in expect if i in acks]
+    wrong = [i for i in answered if acks[i][0].accepted != (expect[i] is None)]
+    no_reason = [i for i in answered if not acks[i][0].accepted and not acks[i][0].reason]
+    wrong_reason = [i for i in answered if expect[i] is not None and not acks[i][0].accepted
+                    and expect[i] not in acks[i][0].reason]
+    duplicated = [i for i in answered if len(acks[i]) > 1]
+    last_ack_s = max((ack_times[i] for i in answered), default=t0) - t0
+    examples = {}
+    for i, what in kind.items():
+        if i in acks and what not in examples:
+            examples[what] = acks[i][0].reason
+    return {"sent": n, "send_s": round(send_s, 3), "rate_hz": round(n / send_s, 1),
+            "max_behind": max_behind, "write_errors": write_errors,
+            "answered": len(answered), "invalid": sum(1 for v in expect.values() if v is not None),
+            "accepted": sum(1 for i in answered if acks[i][0].accepted),
+            "wrong_verdict": len(wrong), "rejected_without_reason": len(no_reason),
+            "wrong_reason": len(wrong_reason), "duplicated": len(duplicated),
+            "last_ack_after_s": round(last_ack_s, 3),
+            "decode_s": round(decode_s, 3), "reasons": examples,
+            "missing_first": sorted(i for i in expect if i not in acks)[:10]}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--namespace", default="/spacegrains")
@@ -220,8 +330,10 @@ def main():
     force_r = rd(f"{ns}/wall/bottom/force", WrenchStamped, depth=1000)
     image_r = rd(f"{ns}/camera/a/image_raw", Image, depth=50)
     state_r = rd(f"{ns}/drive/state", DriveState, depth=1, transient=True)
-    ack_r = rd(f"{ns}/drive/ack", CommandAck, depth=100000)
-    cmd_w = DataWriter(dp, Topic(dp, f"rt{ns}/drive/command", DriveCommand), qos=qos(depth=100000))
+    # Deep enough for every command of the flood and the rest: nothing is overwritten here.
+    depth = max(100000, int(args.flood_s * args.flood_rate) + 10000)
+    ack_r = rd(f"{ns}/drive/ack", CommandAck, depth=depth)
+    cmd_w = DataWriter(dp, Topic(dp, f"rt{ns}/drive/command", DriveCommand), qos=qos(depth=depth))
 
     got = {"clock": [], "accel": [], "force": [], "image": [], "state": []}
     acks = {}
@@ -365,46 +477,18 @@ def main():
         checks.check("latency commands acknowledged", len(lat) == args.latency_commands,
                      f"{len(lat)} of {args.latency_commands}; median {med} ms, p99 {p99} ms")
 
-    # 6. flood
+    # 6. flood: R commands per second for S seconds, every tenth one bad (five kinds in turn).
+    # Python cannot serialise 10 000 samples a second (Cyclone's IDL serialiser takes about
+    # 60 us a sample here), so every command is serialised beforehand by Cyclone's own
+    # serialiser and the paced loop hands the bytes to Cyclone's C writer (ddspy_write, a few
+    # us). Acks are taken as bytes during the flood and decoded by Cyclone afterwards.
     flood = None
     if args.flood_s > 0:
-        first = 100000
-        n = int(args.flood_s * args.flood_rate)
-        period = 1.0 / args.flood_rate
-        t0 = time.monotonic()
-        sent = 0
-        invalid = 0
-        for k in range(n):
-            cid = first + k
-            # Every tenth is invalid (amplitude beyond the envelope): rejected, with a reason.
-            if k % 10 == 9:
-                c = DriveCommand(id=cid, piston=2, amplitude_m=1.0, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)
-                invalid += 1
-            else:
-                c = DriveCommand(id=cid, piston=2, amplitude_m=target_m, frequency_hz=10.0,
-                                 phase_rad=float("nan"), ramp_s=0.0)
-            cmd_w.write(c)
-            sent += 1
-            if k % 100 == 0:
-                pump()
-            lag = t0 + (k + 1) * period - time.monotonic()
-            if lag > 0:
-                time.sleep(lag)
-        send_s = time.monotonic() - t0
-        flood_deadline = time.monotonic() + max(30.0, args.flood_s * 3)
-        while time.monotonic() < flood_deadline:
-            pump()
-            if all((first + k) in acks for k in range(n)):
-                break
-            time.sleep(0.01)
-        answered = [first + k for k in range(n) if (first + k) in acks]
-        wrong = [i for i in answered if acks[i][0].accepted == ((i - first) % 10 == 9)]
-        no_reason = [i for i in answered if not acks[i][0].accepted and not acks[i][0].reason]
-        flood = {"sent": sent, "send_s": round(send_s, 3), "rate_hz": round(sent / send_s, 1),
-                 "answered": len(answered), "invalid": invalid, "wrong_verdict": len(wrong),
-                 "rejected_without_reason": len(no_reason)}
+        flood = run_flood(args, cmd_w, ack_r, target_m, acks, ack_times, pump)
         checks.check("flood: every command answered, each bad one rejected with a reason",
-                     len(answered) == n and not wrong and not no_reason, json.dumps(flood))
+                     flood["answered"] == flood["sent"] and not flood["wrong_verdict"]
+                     and not flood["rejected_without_reason"] and not flood["wrong_reason"],
+                     json.dumps(flood))
 
     pump()
     summary = {

@@ -97,6 +97,13 @@ impl BusConfig {
     }
 }
 
+/// Commands (topic messages and service requests) a transport holds for the node between two
+/// of its polls; beyond it a command is discarded and counted (`TransportStats::discarded`).
+/// 131 072 holds the whole flood of the acceptance test (10 000 commands/s for 10 s, docs/ICD.md
+/// "Commands and pacing") with 30 % to spare, even if the node took none of it meanwhile. The
+/// queue allocates only for what it holds: at most about 25 MB (a command is ~100 bytes).
+pub const COMMAND_QUEUE_DEPTH: usize = 131_072;
+
 /// Identifies a pending service request; given back to [`Transport::respond`] exactly once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ReplyToken(pub u64);
@@ -254,4 +261,109 @@ pub fn open_listeners(
 #[cfg(not(all(feature = "dds", feature = "zenoh")))]
 fn missing_feature(feature: &'static str) -> BusError {
     BusError::Setup { transport: feature, message: format!("this build has no `{feature}` feature") }
+}
+
+/// The bounded queue of [`COMMAND_QUEUE_DEPTH`] received commands between a transport's
+/// receiving side (a worker thread, a Zenoh callback) and [`Transport::poll`]: unlike a
+/// `sync_channel`, it allocates only for the commands it holds.
+#[cfg(any(feature = "dds", feature = "zenoh"))]
+pub(crate) mod inbox {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+    use std::sync::Arc;
+
+    use super::Incoming;
+
+    /// The receiving side's end; clone it for several producers.
+    #[derive(Clone, Debug)]
+    pub(crate) struct InboxSender {
+        tx: Sender<Incoming>,
+        queued: Arc<AtomicUsize>,
+        capacity: usize,
+    }
+
+    /// The node's end.
+    #[derive(Debug)]
+    pub(crate) struct InboxReceiver {
+        rx: Receiver<Incoming>,
+        queued: Arc<AtomicUsize>,
+    }
+
+    /// Why a command was not queued.
+    #[derive(Debug, PartialEq, Eq)]
+    pub(crate) enum Refused {
+        /// `capacity` commands wait already.
+        Full,
+        /// The node's end is gone.
+        Disconnected,
+    }
+
+    /// A queue that holds at most `capacity` commands (at least one).
+    pub(crate) fn inbox(capacity: usize) -> (InboxSender, InboxReceiver) {
+        let (tx, rx) = mpsc::channel();
+        let queued = Arc::new(AtomicUsize::new(0));
+        (InboxSender { tx, queued: queued.clone(), capacity: capacity.max(1) }, InboxReceiver { rx, queued })
+    }
+
+    impl InboxSender {
+        /// Queues `m`, or refuses it when the queue is full (never blocks).
+        pub(crate) fn try_send(&self, m: Incoming) -> Result<(), Refused> {
+            if self.queued.fetch_add(1, Ordering::AcqRel) >= self.capacity {
+                self.queued.fetch_sub(1, Ordering::AcqRel);
+                return Err(Refused::Full);
+            }
+            self.tx.send(m).map_err(|_| {
+                self.queued.fetch_sub(1, Ordering::AcqRel);
+                Refused::Disconnected
+            })
+        }
+    }
+
+    impl InboxReceiver {
+        /// The oldest command, if any; `Err` when every sender is gone and nothing is left.
+        pub(crate) fn try_recv(&self) -> Result<Option<Incoming>, TryRecvError> {
+            match self.rx.try_recv() {
+                Ok(m) => {
+                    self.queued.fetch_sub(1, Ordering::AcqRel);
+                    Ok(Some(m))
+                }
+                Err(TryRecvError::Empty) => Ok(None),
+                Err(e) => Err(e),
+            }
+        }
+    }
+
+    #[cfg(test)]
+    #[allow(clippy::unwrap_used)]
+    mod tests {
+        use super::*;
+
+        fn command(n: u8) -> Incoming {
+            Incoming::Message { topic: "/t".into(), cdr: vec![n], received_unix_ns: 0 }
+        }
+
+        #[test]
+        fn holds_capacity_commands_in_order_then_refuses_until_one_is_taken() {
+            let (tx, rx) = inbox(3);
+            for n in 0..3 {
+                tx.try_send(command(n)).unwrap();
+            }
+            assert_eq!(tx.clone().try_send(command(9)), Err(Refused::Full));
+            assert_eq!(rx.try_recv().unwrap(), Some(command(0)));
+            tx.try_send(command(3)).unwrap();
+            assert_eq!(tx.try_send(command(9)), Err(Refused::Full));
+            let rest: Vec<_> = std::iter::from_fn(|| rx.try_recv().unwrap()).collect();
+            assert_eq!(rest, [command(1), command(2), command(3)]);
+            drop(tx);
+            assert!(rx.try_recv().is_err(), "every sender gone, nothing left");
+        }
+
+        #[test]
+        fn a_closed_node_end_refuses_without_counting() {
+            let (tx, rx) = inbox(1);
+            drop(rx);
+            assert_eq!(tx.try_send(command(0)), Err(Refused::Disconnected));
+            assert_eq!(tx.queued.load(Ordering::Acquire), 0);
+        }
+    }
 }

@@ -34,7 +34,11 @@ use serde::de::{SeqAccess, Visitor};
 use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
+use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
+use crate::bus::{
+    BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
+    COMMAND_QUEUE_DEPTH,
+};
 
 const NAME: &str = "dds";
 
@@ -130,8 +134,9 @@ fn declare_err(topic: &str, message: impl std::fmt::Display) -> BusError {
 /// The catalogue's QoS as ros2-client's, for an entry of rate `rate`. A write that finds the
 /// reliable send window full (a slow reader) fails at once for periodic telemetry (counted as a
 /// drop: the next sample follows anyway), and waits up to 50 ms for on-event topics (command
-/// acknowledgements, protocol events), which must not be lost to a burst. The worker never
-/// waits longer, so that it keeps taking commands (their reader holds 4096 samples).
+/// acknowledgements, protocol events), which must not be lost to a burst. The worker waits at
+/// most once per round (50 ms) before it takes commands again; their reader holds the
+/// catalogue's depth (32 768 samples, 3.3 s of a 10 000/s flood).
 fn qos_for(q: &msgs::QosProfile, rate: Rate) -> ros2_client::QosProfile {
     use ros2_client::qos::WhenFull;
     let mut p = qos(q);
@@ -276,7 +281,7 @@ enum Control {
 pub struct DdsTransport {
     outgoing: Option<SyncSender<Outgoing>>,
     control: Sender<Control>,
-    incoming: Receiver<Incoming>,
+    incoming: InboxReceiver,
     counters: Arc<Counters>,
     index: HashMap<TopicKey, usize>,
     pending: HashSet<u64>,
@@ -312,9 +317,8 @@ impl DdsTransport {
         let depth = cfg.queue_depth.max(1);
         let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(depth);
         let (ctl_tx, ctl_rx) = mpsc::channel::<Control>();
-        // Commands wait here until the node polls between engine chunks: room for bursts
-        // (16 × the outgoing depth; a command is ~100 bytes).
-        let (in_tx, in_rx) = mpsc::sync_channel::<Incoming>(depth.saturating_mul(16));
+        // Commands wait here until the node polls between engine chunks (COMMAND_QUEUE_DEPTH).
+        let (in_tx, in_rx) = inbox(COMMAND_QUEUE_DEPTH);
         let (ready_tx, ready_rx) = mpsc::channel::<Result<HashMap<TopicKey, usize>, BusError>>();
         let counters = Arc::new(Counters::default());
         let cfg2 = cfg.clone();
@@ -415,7 +419,7 @@ impl Worker {
         &mut self,
         out_rx: &Receiver<Outgoing>,
         ctl_rx: &Receiver<Control>,
-        in_tx: &SyncSender<Incoming>,
+        in_tx: &InboxSender,
         counters: &Counters,
     ) -> Result<(), BusError> {
         let mut last_poll = Instant::now();
@@ -478,7 +482,7 @@ impl Worker {
         }
     }
 
-    fn poll_input(&mut self, in_tx: &SyncSender<Incoming>, counters: &Counters) {
+    fn poll_input(&mut self, in_tx: &InboxSender, counters: &Counters) {
         if let Some((name, sub)) = &self.commands {
             for _ in 0..1024 {
                 match sub.take() {
@@ -518,7 +522,7 @@ impl Worker {
                             Ok(()) => {
                                 self.replies.insert(token, id);
                             }
-                            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                            Err(_) => {
                                 counters.discarded.fetch_add(1, Ordering::Relaxed);
                             }
                         }
@@ -562,14 +566,14 @@ impl Transport for DdsTransport {
     fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError> {
         loop {
             match self.incoming.try_recv() {
-                Ok(m) => {
+                Ok(Some(m)) => {
                     if let Incoming::Request { token, .. } = &m {
                         self.pending.insert(token.0);
                     }
                     into.push(m);
                 }
-                Err(mpsc::TryRecvError::Empty) => return Ok(()),
-                Err(mpsc::TryRecvError::Disconnected) => return Err(self.stopped()),
+                Ok(None) => return Ok(()),
+                Err(_) => return Err(self.stopped()),
             }
         }
     }

@@ -49,7 +49,11 @@ use msgs::catalogue::{Catalogue, Direction, TopicSpec};
 use msgs::qos::Durability;
 use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
-use crate::bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
+use crate::bus::inbox::{inbox, InboxReceiver};
+use crate::bus::{
+    BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
+    COMMAND_QUEUE_DEPTH,
+};
 use crate::rmw_zenoh::{data_key, gid_from_token, Attachment, EntityKind, NodeIdentity, GID_LEN};
 
 /// Transport name in errors and stats.
@@ -298,7 +302,7 @@ pub struct ZenohTransport {
     /// Outlet index of each published topic, by ROS name.
     outlets: HashMap<String, usize>,
     counters: Arc<Counters>,
-    incoming: Receiver<Incoming>,
+    incoming: InboxReceiver,
     pending: Arc<Mutex<HashMap<u64, Pending>>>,
     worker_error: Arc<Mutex<Option<String>>>,
     _subscriber: Option<Subscriber<()>>,
@@ -353,7 +357,8 @@ impl ZenohTransport {
         }
 
         let counters = Arc::new(Counters::default());
-        let (incoming_tx, incoming) = mpsc::sync_channel::<Incoming>(cfg.queue_depth);
+        // Commands wait here for the node's poll (COMMAND_QUEUE_DEPTH; beyond, discarded and counted).
+        let (incoming_tx, incoming) = inbox(COMMAND_QUEUE_DEPTH);
 
         let mut subscriber = None;
         if let Some(spec) = catalogue.by_direction(Direction::Subscribed).next() {
@@ -541,7 +546,10 @@ impl Transport for ZenohTransport {
     }
 
     fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError> {
-        into.extend(self.incoming.try_iter());
+        // The callbacks hold senders as long as the session lives: disconnection cannot happen here.
+        while let Ok(Some(m)) = self.incoming.try_recv() {
+            into.push(m);
+        }
         Ok(())
     }
 

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::qos::QosProfile;
+use crate::qos::{QosProfile, ACK_HISTORY_DEPTH, COMMAND_HISTORY_DEPTH};
 use crate::registry::{dds_type_name, Registry};
 use crate::{
     diagnostic_msgs, geometry_msgs, rosgraph_msgs, sensor_msgs, spacegrains_msgs, MsgsError, RosMessage,
@@ -427,7 +427,7 @@ impl Catalogue {
             format!("{prefix}/drive/ack"),
             spacegrains_msgs::CommandAck::ROS_NAME,
             OnEvent,
-            QosProfile::reliable(10),
+            QosProfile::reliable(ACK_HISTORY_DEPTH),
             Published,
             "one acknowledgement per drive command received",
         );
@@ -463,7 +463,7 @@ impl Catalogue {
             format!("{prefix}/drive/command"),
             spacegrains_msgs::DriveCommand::ROS_NAME,
             OnEvent,
-            QosProfile::reliable(10),
+            QosProfile::reliable(COMMAND_HISTORY_DEPTH),
             Subscribed,
             "drive commands; each answered on drive/ack",
         );
@@ -472,7 +472,7 @@ impl Catalogue {
             format!("{prefix}/drive/set"),
             spacegrains_msgs::SET_DRIVE_SERVICE,
             OnEvent,
-            QosProfile::services_default(),
+            QosProfile::reliable(COMMAND_HISTORY_DEPTH),
             Service,
             "drive command as a service; the response is the acknowledgement",
         );

@@ -41,6 +41,15 @@ pub struct QosProfile {
     pub history: History,
 }
 
+/// History depth of the twin's command inputs (`drive/command`, the `drive/set` service): a
+/// reader keeps this many received commands until the node's transport takes them, 3.3 s of
+/// a 10 000 commands/s flood (docs/ICD.md, "Commands and pacing").
+pub const COMMAND_HISTORY_DEPTH: u32 = 32_768;
+
+/// History depth of the acknowledgements (`drive/ack`): as many as a reliable writer may have
+/// unacknowledged (RustDDS's send window, 8192), 0.8 s of a 10 000 commands/s flood.
+pub const ACK_HISTORY_DEPTH: u32 = 8_192;
+
 /// `RMW_DURATION_INFINITE` as rosbag2 writes it: seconds part.
 const INFINITE_SEC: u64 = 9_223_372_036;
 /// `RMW_DURATION_INFINITE` as rosbag2 writes it: nanoseconds part.

@@ -934,6 +934,25 @@ fn icd_tables_match_the_code() {
     for entry in Catalogue::default().entries() {
         let row = format!("| `{}` | {} |", entry.name, entry.ros_type);
         assert!(icd.contains(&row), "docs/ICD.md lacks {row}");
+        // The row's QoS columns are the catalogue's.
+        let q = entry.qos;
+        let qos = format!(
+            "| {} | {} | {} |",
+            match q.reliability {
+                crate::Reliability::Reliable => "RELIABLE",
+                crate::Reliability::BestEffort => "BEST_EFFORT",
+            },
+            match q.durability {
+                crate::Durability::Volatile => "VOLATILE",
+                crate::Durability::TransientLocal => "TRANSIENT_LOCAL",
+            },
+            match q.history {
+                crate::History::KeepLast(n) => format!("KEEP_LAST {n}"),
+                crate::History::KeepAll => "KEEP_ALL".to_string(),
+            }
+        );
+        let line = icd.lines().find(|l| l.starts_with(&row)).unwrap_or_default();
+        assert!(line.ends_with(&qos), "docs/ICD.md's row {line:?} does not end with {qos}");
     }
     let clock_qos = Catalogue::default().get(TopicKey::Clock).unwrap().offered_qos_profiles_yaml();
     assert!(icd.contains(&format!("```\n{clock_qos}\n```")), "QoS example in docs/ICD.md");

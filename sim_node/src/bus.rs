@@ -116,6 +116,9 @@ pub struct Fanout {
     pub commands_received: u64,
     /// Commands rejected (malformed, unknown piston, outside the envelope, …).
     pub commands_rejected: u64,
+    /// Most commands taken from the transports in one poll (between two engine chunks): how
+    /// deep the transports' command queues got at the node's end.
+    pub commands_max_per_poll: u64,
 }
 
 impl std::fmt::Debug for Fanout {
@@ -139,6 +142,7 @@ impl Fanout {
             pacing: None,
             commands_received: 0,
             commands_rejected: 0,
+            commands_max_per_poll: 0,
         }
     }
 
@@ -368,6 +372,7 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
             }
         }
     }
+    fan.commands_max_per_poll = fan.commands_max_per_poll.max(handled as u64);
     Ok(handled)
 }
 
@@ -533,7 +538,7 @@ mod tests {
         assert_eq!((responses[0].0, responses[0].1.id, responses[0].1.accepted), (1, 21, true));
         assert_eq!((responses[1].0, responses[1].1.accepted), (2, false));
         assert!(responses[1].1.reason.starts_with("malformed spacegrains_msgs/srv/SetDrive_Request"));
-        assert_eq!((fan.commands_received, fan.commands_rejected), (8, 6));
+        assert_eq!((fan.commands_received, fan.commands_rejected, fan.commands_max_per_poll), (8, 6, 8));
         // Recorded: the five decodable commands (rejected ones included), not the malformed.
         assert_eq!(fan.mcap.counts.get("/spacegrains/drive/command"), Some(&5));
         assert_eq!(fan.mcap.counts.get("/spacegrains/drive/ack"), Some(&8));

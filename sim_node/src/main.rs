@@ -529,6 +529,7 @@ fn run(
                 "max_lag_s": pacing.max_lag_s,
                 "commands_received": sink.commands_received,
                 "commands_rejected": sink.commands_rejected,
+                "commands_max_per_poll": sink.commands_max_per_poll,
             })
         }),
         transports: transport_report.clone(),

@@ -84,6 +84,91 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
 }
 
+/// Issue 4's flood at full size: 10 000 commands/s for 10 s (every tenth bad, five kinds in
+/// turn) from Cyclone DDS while the twin runs `dds-flood.toml` (event engine, 20 s) in realtime
+/// pace. Every command is answered with the right verdict (bad ones with a reason naming the
+/// field), no command is discarded, every ack reaches the peer and the twin's MCAP, the twin
+/// runs its 20 s to the end (its lag and real-time factor are printed, not asserted: speed is
+/// for benchmarks), and its telemetry is the run without a bus, message for message. Ignored
+/// (about 35 s of wall time with both cores busy):
+///
+///     cargo test -p sim_node --test dds_interop -- --ignored --nocapture full_flood
+#[test]
+#[ignore = "full-size flood, ~40 s: run with --ignored (docs/ICD.md, Commands and pacing)"]
+fn cyclonedds_full_flood_10_s_at_10000_per_s() {
+    if !in_netns("cyclonedds_full_flood_10_s_at_10000_per_s", PY_IMPORTS) {
+        return;
+    }
+    const FLOOD_S: u64 = 10;
+    const RATE_HZ: u64 = 10_000;
+    let n = FLOOD_S * RATE_HZ;
+    let python = venv_python(PY_IMPORTS);
+    let proto = protocol("dds-flood.toml");
+    let out_bus = temp_dir(SUITE, "flood-bus");
+    let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "realtime"])
+        .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
+        .env("ROS_DOMAIN_ID", "8")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let py = Command::new(&python)
+        .arg(repo_root().join("scripts/dds_interop.py"))
+        .args(["--domain", "8", "--timeout-s", "120"])
+        .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &RATE_HZ.to_string()])
+        .output()
+        .unwrap();
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    eprintln!("{py_err}");
+    assert!(py.status.success(), "dds_interop.py failed ({:?}):\n{py_out}\n{py_err}", py.status);
+    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
+    let flood = &summary["flood"];
+    eprintln!("flood (peer): {flood}");
+    assert_eq!(summary["ok"], true);
+    assert_eq!(flood["sent"], n, "{flood}");
+    assert_eq!(flood["answered"], n, "{flood}");
+    assert_eq!(flood["accepted"], n - n / 10, "{flood}");
+    for k in ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated", "write_errors"] {
+        assert_eq!(flood[k], 0, "{k}: {flood}");
+    }
+    // The flood was what it claims: 100 000 commands in 10 s (within 5 %).
+    let send_s = flood["send_s"].as_f64().unwrap();
+    assert!((send_s - FLOOD_S as f64).abs() < 0.05 * FLOOD_S as f64, "sent in {send_s} s: {flood}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+
+    let rep = report(&out_bus, "dds-flood");
+    let dds = &rep["transports"]["dds"];
+    let pacing = &rep["pacing"];
+    eprintln!("twin: pacing {pacing}, dds {dds}");
+    // Flood + 1 valid + 4 bad + 1 malformed on the topic, 2 service calls: all taken, none
+    // discarded. On the way out every message is sent or counted as dropped (the peer got
+    // every ack, checked above).
+    let on_bus = n + 8;
+    assert_eq!(dds["received"].as_u64().unwrap(), on_bus, "{dds}");
+    assert_eq!(dds["discarded"], 0, "{dds}");
+    let offered = dds["offered"].as_u64().unwrap();
+    assert_eq!(offered, dds["sent"].as_u64().unwrap() + dds["dropped"].as_u64().unwrap(), "{dds}");
+    assert_eq!(pacing["commands_received"], on_bus);
+    assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
+    assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
+
+    let bus_counts = mcap_counts(&out_bus.join("dds-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
+    let out_ref = temp_dir(SUITE, "flood-ref");
+    let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let ref_counts = mcap_counts(&out_ref.join("dds-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
+    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
+    let total: u64 = telemetry(&bus_counts).values().sum();
+    eprintln!(
+        "telemetry: {total} messages on {} topics, identical to the run without a bus",
+        bus_counts.len() - 2
+    );
+}
+
 /// `bridge record` of a twin on the bus has the twin's topics and message counts: every
 /// topic, including the commands it heard and their acknowledgements.
 #[test]

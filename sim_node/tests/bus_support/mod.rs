@@ -39,7 +39,8 @@ pub fn in_netns(test: &str, imports: &str) -> bool {
         .arg("env")
         .arg(format!("{MARK}=1"))
         .arg(exe)
-        .args([test, "--exact", "--nocapture", "--test-threads=1"])
+        // --include-ignored: an ignored test asked for by name runs inside too.
+        .args([test, "--exact", "--nocapture", "--test-threads=1", "--include-ignored"])
         .status()
         .expect("running scripts/netns.sh");
     assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");

@@ -21,7 +21,9 @@ Run it inside the loopback-only namespace (scripts/netns.sh) while the twin runs
 6. optionally (--latency-commands N) sends N valid commands one at a time and times each
    command -> drive/ack (the ack's arrival, taken in the subscriber callback);
 7. optionally (--flood-s S --flood-rate R) puts R commands per second for S seconds (every
-   tenth invalid) and checks that every one is answered with the right verdict;
+   tenth bad: beyond the envelope, NaN, unknown piston, infinite frequency, negative ramp, in
+   turn; all serialised beforehand) and checks that every one is answered with the right
+   verdict, bad ones with a reason naming the faulty field;
 8. optionally (--count-all) counts every message on `**` and its payload bytes from the start
    until the twin has been quiet for 2 s (throughput as the client receives it).
 
@@ -178,8 +180,16 @@ def main():
                     got[which].append(msg)
         return cb
 
+    # During a flood the callback only keeps the bytes (decoded afterwards): decoding 10 000
+    # acks a second in the callback would take the GIL from the sending loop.
+    raw_acks = None  # a list while flooding
+
     def on_ack(sample):
         now = time.monotonic()
+        flooding = raw_acks  # read once: the main thread swaps it back to None
+        if flooding is not None:
+            flooding.append((sample.payload.to_bytes(), now))
+            return
         try:
             a = ts.deserialize_cdr(sample.payload.to_bytes(), "spacegrains_msgs/msg/CommandAck")
         except Exception as e:  # noqa: BLE001
@@ -349,33 +359,85 @@ def main():
         checks.check("latency commands acknowledged", len(lat) == args.latency_commands,
                      f"{len(lat)} of {args.latency_commands}; median {med} ms, p99 {p99} ms")
 
-    # 6. flood
+    # 6. flood: R commands per second for S seconds, every tenth one bad (five kinds in turn).
+    # Every command is serialised beforehand by rosbags, so that the paced loop only puts bytes
+    # (a put is a few us; serialising in the loop would cap the rate well below 10 000/s).
     flood = None
     if args.flood_s > 0:
         first = 100000
         n = int(args.flood_s * args.flood_rate)
-        period = 1.0 / args.flood_rate
-        t0 = time.monotonic()
-        invalid = 0
+        cls = ts.types["spacegrains_msgs/msg/DriveCommand"]
+        bad_kinds = (  # (what is wrong, the field the reason must name, the fields)
+            ("amplitude beyond the envelope", "amplitude_m",
+             dict(piston=2, amplitude_m=1.0, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)),
+            ("NaN amplitude", "amplitude_m",
+             dict(piston=2, amplitude_m=float("nan"), frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)),
+            ("unknown piston", "piston",
+             dict(piston=9, amplitude_m=target_m, frequency_hz=10.0, phase_rad=0.0, ramp_s=0.0)),
+            ("infinite frequency", "frequency_hz",
+             dict(piston=2, amplitude_m=target_m, frequency_hz=float("inf"), phase_rad=0.0, ramp_s=0.0)),
+            ("negative ramp", "ramp_s",
+             dict(piston=2, amplitude_m=target_m, frequency_hz=10.0, phase_rad=0.0, ramp_s=-1.0)),
+        )
+        expect, kind, wire = {}, {}, []
         for k in range(n):
-            bad_one = k % 10 == 9
-            invalid += bad_one
-            command(id=first + k, piston=2, amplitude_m=1.0 if bad_one else target_m, frequency_hz=10.0,
-                    phase_rad=0.0 if bad_one else float("nan"), ramp_s=0.0)
-            lag = t0 + (k + 1) * period - time.monotonic()
-            if lag > 0:
-                time.sleep(lag)
+            cid = first + k
+            if k % 10 == 9:
+                what, field, fields = bad_kinds[(k // 10) % len(bad_kinds)]
+                expect[cid], kind[cid] = field, what
+            else:
+                fields = dict(piston=2, amplitude_m=target_m, frequency_hz=10.0, phase_rad=float("nan"),
+                              ramp_s=0.0)
+                expect[cid] = None
+            wire.append(bytes(ts.serialize_cdr(cls(id=cid, **fields), "spacegrains_msgs/msg/DriveCommand")))
+        raw_acks = []
+        t0 = time.monotonic()
+        k = 0
+        max_behind = 0
+        while k < n:
+            due = min(n, int((time.monotonic() - t0) * args.flood_rate) + 1)
+            max_behind = max(max_behind, due - k)
+            while k < due:
+                put_cdr(wire[k])
+                k += 1
+            pause = min(t0 + (k + 1) / args.flood_rate - time.monotonic(), 0.001)
+            if pause > 0:
+                time.sleep(pause)
         send_s = time.monotonic() - t0
-        wait(lambda: all((first + k) in acks for k in range(n)), limit=max(30.0, args.flood_s * 3))
+        limit = time.monotonic() + max(30.0, args.flood_s * 3)
+        while time.monotonic() < limit:
+            if len(raw_acks) >= n and time.monotonic() - raw_acks[-1][1] > 0.5:
+                break
+            time.sleep(0.01)
+        taken, raw_acks = raw_acks, None
+        for data, t in taken:
+            a = ts.deserialize_cdr(data, "spacegrains_msgs/msg/CommandAck")
+            with lock:
+                acks.setdefault(a.id, []).append(a)
+                ack_times.setdefault(a.id, t)
         with lock:
-            answered = [first + k for k in range(n) if (first + k) in acks]
-            wrong = [i for i in answered if acks[i][0].accepted == ((i - first) % 10 == 9)]
+            answered = [i for i in expect if i in acks]
+            wrong = [i for i in answered if acks[i][0].accepted != (expect[i] is None)]
             no_reason = [i for i in answered if not acks[i][0].accepted and not acks[i][0].reason]
+            wrong_reason = [i for i in answered if expect[i] is not None and not acks[i][0].accepted
+                            and expect[i] not in acks[i][0].reason]
+            duplicated = [i for i in answered if len(acks[i]) > 1]
+            last_ack_s = max((ack_times[i] for i in answered), default=t0) - t0
+            examples = {}
+            for i, what in kind.items():
+                if i in acks and what not in examples:
+                    examples[what] = acks[i][0].reason
         flood = {"sent": n, "send_s": round(send_s, 3), "rate_hz": round(n / send_s, 1),
-                 "answered": len(answered), "invalid": invalid, "wrong_verdict": len(wrong),
-                 "rejected_without_reason": len(no_reason)}
+                 "max_behind": max_behind, "answered": len(answered),
+                 "invalid": sum(1 for v in expect.values() if v is not None),
+                 "accepted": sum(1 for i in answered if acks[i][0].accepted),
+                 "wrong_verdict": len(wrong), "rejected_without_reason": len(no_reason),
+                 "wrong_reason": len(wrong_reason), "duplicated": len(duplicated),
+                 "last_ack_after_s": round(last_ack_s, 3), "reasons": examples,
+                 "missing_first": sorted(i for i in expect if i not in acks)[:10]}
         checks.check("flood: every command answered, each bad one rejected with a reason",
-                     len(answered) == n and not wrong and not no_reason, json.dumps(flood))
+                     len(answered) == n and not wrong and not no_reason and not wrong_reason,
+                     json.dumps(flood))
 
     counted = None
     if args.count_all:

@@ -85,7 +85,7 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
 }
 
 /// Issue 4's flood at full size: 10 000 commands/s for 10 s (every tenth bad, five kinds in
-/// turn) from Cyclone DDS while the twin runs `dds-flood.toml` (event engine, 20 s) in realtime
+/// turn) from Cyclone DDS while the twin runs `bus-flood.toml` (event engine, 20 s) in realtime
 /// pace. Every command is answered with the right verdict (bad ones with a reason naming the
 /// field), no command is discarded, every ack reaches the peer and the twin's MCAP, the twin
 /// runs its 20 s to the end (its lag and real-time factor are printed, not asserted: speed is
@@ -103,7 +103,7 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     const RATE_HZ: u64 = 10_000;
     let n = FLOOD_S * RATE_HZ;
     let python = venv_python(PY_IMPORTS);
-    let proto = protocol("dds-flood.toml");
+    let proto = protocol("bus-flood.toml");
     let out_bus = temp_dir(SUITE, "flood-bus");
     let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "realtime"])
         .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
@@ -138,7 +138,7 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     assert!((send_s - FLOOD_S as f64).abs() < 0.05 * FLOOD_S as f64, "sent in {send_s} s: {flood}");
     assert!(sim_status.success(), "sim_node: {sim_status:?}");
 
-    let rep = report(&out_bus, "dds-flood");
+    let rep = report(&out_bus, "bus-flood");
     let dds = &rep["transports"]["dds"];
     let pacing = &rep["pacing"];
     eprintln!("twin: pacing {pacing}, dds {dds}");
@@ -154,12 +154,12 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
     assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
 
-    let bus_counts = mcap_counts(&out_bus.join("dds-flood.mcap"));
+    let bus_counts = mcap_counts(&out_bus.join("bus-flood.mcap"));
     assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
     let out_ref = temp_dir(SUITE, "flood-ref");
     let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
-    let ref_counts = mcap_counts(&out_ref.join("dds-flood.mcap"));
+    let ref_counts = mcap_counts(&out_ref.join("bus-flood.mcap"));
     assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
     let total: u64 = telemetry(&bus_counts).values().sum();

@@ -112,6 +112,88 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
 }
 
+/// Issue 4's flood at full size over Zenoh: 10 000 commands/s for 10 s (every tenth bad, five
+/// kinds in turn) from eclipse-zenoh while the twin runs `bus-flood.toml` (event engine, 20 s)
+/// in realtime pace. Every command is answered with the right verdict (bad ones with a reason
+/// naming the field), none is discarded, the acks are in the twin's MCAP, the twin runs to the
+/// end (lag and real-time factor printed, not asserted), and its telemetry is the run without
+/// a bus, message for message. Ignored (about 40 s):
+///
+///     cargo test -p sim_node --test zenoh_interop -- --ignored --nocapture full_flood
+#[test]
+#[ignore = "full-size flood, ~40 s: run with --ignored (docs/ICD.md, Commands and pacing)"]
+fn python_zenoh_full_flood_10_s_at_10000_per_s() {
+    if !in_netns("python_zenoh_full_flood_10_s_at_10000_per_s", PY_IMPORTS) {
+        return;
+    }
+    const FLOOD_S: u64 = 10;
+    const RATE_HZ: u64 = 10_000;
+    let n = FLOOD_S * RATE_HZ;
+    let python = venv_python(PY_IMPORTS);
+    let proto = protocol("bus-flood.toml");
+    let out_bus = temp_dir(SUITE, "flood-bus");
+    let config = repo_root().join("config/zenoh-peer-loopback.json5");
+    let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "realtime"])
+        .args(["--bus-wait-s", "5"]) // time for the Python client to start and connect
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let py = Command::new(&python)
+        .arg(repo_root().join("scripts/zenoh_twin.py"))
+        .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "120"])
+        .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &RATE_HZ.to_string()])
+        .output()
+        .unwrap();
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --zenoh");
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    eprintln!("{py_err}");
+    assert!(py.status.success(), "zenoh_twin.py failed ({:?}):\n{py_out}\n{py_err}", py.status);
+    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
+    let flood = &summary["flood"];
+    eprintln!("flood (peer): {flood}");
+    assert_eq!(summary["ok"], true);
+    assert_eq!(flood["sent"], n, "{flood}");
+    assert_eq!(flood["answered"], n, "{flood}");
+    assert_eq!(flood["accepted"], n - n / 10, "{flood}");
+    for k in ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated"] {
+        assert_eq!(flood[k], 0, "{k}: {flood}");
+    }
+    // The flood was what it claims: 100 000 commands in 10 s (within 5 %).
+    let send_s = flood["send_s"].as_f64().unwrap();
+    assert!((send_s - FLOOD_S as f64).abs() < 0.05 * FLOOD_S as f64, "sent in {send_s} s: {flood}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+
+    let rep = report(&out_bus, "bus-flood");
+    let z = &rep["transports"]["zenoh"];
+    let pacing = &rep["pacing"];
+    eprintln!("twin: pacing {pacing}, zenoh {z}");
+    // Flood + 1 valid + 4 bad + 1 malformed on the command key, 2 service queries.
+    let on_bus = n + 6 + 2;
+    assert_eq!(z["received"].as_u64().unwrap(), on_bus, "{z}");
+    assert_eq!(z["discarded"], 0, "{z}");
+    let offered = z["offered"].as_u64().unwrap();
+    assert_eq!(offered, z["sent"].as_u64().unwrap() + z["dropped"].as_u64().unwrap(), "{z}");
+    assert_eq!(pacing["commands_received"], on_bus);
+    assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
+    assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
+
+    let bus_counts = mcap_counts(&out_bus.join("bus-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
+    let out_ref = temp_dir(SUITE, "flood-ref");
+    let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let ref_counts = mcap_counts(&out_ref.join("bus-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
+    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
+    let total: u64 = telemetry(&bus_counts).values().sum();
+    eprintln!(
+        "telemetry: {total} messages on {} topics, identical to the run without a bus",
+        bus_counts.len() - 2
+    );
+}
+
 /// `bridge record`'s Zenoh listener, recording a twin on Zenoh, has the twin's topics and
 /// message counts: with every stream on (e2e-all-streams: six force walls, small cameras) and
 /// with quick-start's full-size cameras (256x512 at 100 frames/s, 30 MB per simulated second).

@@ -26,7 +26,8 @@ const SUITE: &str = "dds_interop";
 /// Cyclone DDS receives the twin's accelerometer, force, camera and clock topics and decodes
 /// them with its own IDL types; a drive command is acknowledged and drive/state follows; bad
 /// commands (NaN, out of range, unknown piston, malformed CDR) are rejected with a reason; the
-/// service answers; a 2 s flood at 10 000 commands/s is answered command by command. The twin
+/// service answers; a 2 s flood at 10 000 commands/s is answered command by command (the full
+/// 10 s flood is `cyclonedds_full_flood_10_s_at_10000_per_s`). The twin
 /// loses no telemetry in its own recording: every telemetry topic has exactly the messages of
 /// the same protocol run without a bus.
 #[test]
@@ -89,12 +90,10 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
 /// pace. Every command is answered with the right verdict (bad ones with a reason naming the
 /// field), no command is discarded, every ack reaches the peer and the twin's MCAP, the twin
 /// runs its 20 s to the end (its lag and real-time factor are printed, not asserted: speed is
-/// for benchmarks), and its telemetry is the run without a bus, message for message. Ignored
-/// (about 35 s of wall time with both cores busy):
-///
-///     cargo test -p sim_node --test dds_interop -- --ignored --nocapture full_flood
+/// for benchmarks), and its telemetry is the run without a bus, message for message. About
+/// 33 s of wall time, in parallel with the other tests of this file (the figures it prints:
+/// `cargo test -p sim_node --test dds_interop -- --nocapture full_flood`).
 #[test]
-#[ignore = "full-size flood, ~40 s: run with --ignored (docs/ICD.md, Commands and pacing)"]
 fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     if !in_netns("cyclonedds_full_flood_10_s_at_10000_per_s", PY_IMPORTS) {
         return;

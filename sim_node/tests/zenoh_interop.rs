@@ -117,7 +117,9 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
 /// in realtime pace. Every command is answered with the right verdict (bad ones with a reason
 /// naming the field), none is discarded, the acks are in the twin's MCAP, the twin runs to the
 /// end (lag and real-time factor printed, not asserted), and its telemetry is the run without
-/// a bus, message for message. Ignored (about 40 s):
+/// a bus, message for message. Ignored: it takes about 37 s and doubles this file's wall time
+/// (25 → 60 s with the other two tests in parallel on two cores); the DDS twin of this test
+/// runs in CI.
 ///
 ///     cargo test -p sim_node --test zenoh_interop -- --ignored --nocapture full_flood
 #[test]

@@ -453,6 +453,10 @@ def main():
         checks.check("service rejects an invalid request with the reason",
                      r2 is not None and r2.id == 202 and not r2.accepted and "amplitude" in r2.reason,
                      f"{r2}")
+        # The replies travel on their own writer and may overtake the acks: wait for those too.
+        while time.monotonic() < deadline and not (201 in acks and 202 in acks):
+            pump()
+            time.sleep(0.005)
         checks.check("service requests are acknowledged on drive/ack too",
                      201 in acks and 202 in acks, f"acks for {sorted(i for i in acks if i >= 200)}")
 

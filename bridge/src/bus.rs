@@ -68,7 +68,7 @@ pub struct BusConfig {
     /// Namespace of the node and of the catalogue's topics, e.g. `/spacegrains`.
     pub namespace: String,
     /// Depth of each bounded outgoing buffer (messages); beyond it messages are dropped and
-    /// counted.
+    /// counted. The queue of received commands holds [`COMMAND_QUEUE_FACTOR`] times as many.
     pub queue_depth: usize,
 }
 
@@ -98,11 +98,13 @@ impl BusConfig {
 }
 
 /// Commands (topic messages and service requests) a transport holds for the node between two
-/// of its polls; beyond it a command is discarded and counted (`TransportStats::discarded`).
-/// 131 072 holds the whole flood of the acceptance test (10 000 commands/s for 10 s, docs/ICD.md
-/// "Commands and pacing") with 30 % to spare, even if the node took none of it meanwhile. The
-/// queue allocates only for what it holds: at most about 25 MB (a command is ~100 bytes).
-pub const COMMAND_QUEUE_DEPTH: usize = 131_072;
+/// of its polls, per slot of [`BusConfig::queue_depth`]; beyond `COMMAND_QUEUE_FACTOR ×
+/// queue_depth` a command is discarded and counted (`TransportStats::discarded`). At the default
+/// depth (4096) that is 131 072: the whole flood of the acceptance test (10 000 commands/s for
+/// 10 s, docs/ICD.md "Commands and pacing") with 30 % to spare, even if the node took none of it
+/// meanwhile. The queue allocates only for what it holds: at most about 25 MB then (a command is
+/// ~100 bytes).
+pub const COMMAND_QUEUE_FACTOR: usize = 32;
 
 /// Identifies a pending service request; given back to [`Transport::respond`] exactly once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -263,7 +265,7 @@ fn missing_feature(feature: &'static str) -> BusError {
     BusError::Setup { transport: feature, message: format!("this build has no `{feature}` feature") }
 }
 
-/// The bounded queue of [`COMMAND_QUEUE_DEPTH`] received commands between a transport's
+/// The bounded queue of received commands (`COMMAND_QUEUE_FACTOR × queue_depth`) between a transport's
 /// receiving side (a worker thread, a Zenoh callback) and [`Transport::poll`]: unlike a
 /// `sync_channel`, it allocates only for the commands it holds.
 #[cfg(any(feature = "dds", feature = "zenoh"))]

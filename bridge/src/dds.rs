@@ -37,7 +37,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
 use crate::bus::{
     BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
-    COMMAND_QUEUE_DEPTH,
+    COMMAND_QUEUE_FACTOR,
 };
 
 const NAME: &str = "dds";
@@ -317,8 +317,8 @@ impl DdsTransport {
         let depth = cfg.queue_depth.max(1);
         let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(depth);
         let (ctl_tx, ctl_rx) = mpsc::channel::<Control>();
-        // Commands wait here until the node polls between engine chunks (COMMAND_QUEUE_DEPTH).
-        let (in_tx, in_rx) = inbox(COMMAND_QUEUE_DEPTH);
+        // Commands wait here until the node polls between engine chunks (131 072 by default).
+        let (in_tx, in_rx) = inbox(depth.saturating_mul(COMMAND_QUEUE_FACTOR));
         let (ready_tx, ready_rx) = mpsc::channel::<Result<HashMap<TopicKey, usize>, BusError>>();
         let counters = Arc::new(Counters::default());
         let cfg2 = cfg.clone();

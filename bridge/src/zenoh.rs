@@ -52,7 +52,7 @@ use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, Mis
 use crate::bus::inbox::{inbox, InboxReceiver};
 use crate::bus::{
     BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
-    COMMAND_QUEUE_DEPTH,
+    COMMAND_QUEUE_FACTOR,
 };
 use crate::rmw_zenoh::{data_key, gid_from_token, Attachment, EntityKind, NodeIdentity, GID_LEN};
 
@@ -357,8 +357,8 @@ impl ZenohTransport {
         }
 
         let counters = Arc::new(Counters::default());
-        // Commands wait here for the node's poll (COMMAND_QUEUE_DEPTH; beyond, discarded and counted).
-        let (incoming_tx, incoming) = inbox(COMMAND_QUEUE_DEPTH);
+        // Commands wait here for the node's poll (131 072 by default; beyond, discarded and counted).
+        let (incoming_tx, incoming) = inbox(cfg.queue_depth.saturating_mul(COMMAND_QUEUE_FACTOR));
 
         let mut subscriber = None;
         if let Some(spec) = catalogue.by_direction(Direction::Subscribed).next() {

@@ -212,12 +212,14 @@ fn incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served() {
             got.clear();
             let before = transport.stats();
 
-            // 50 commands while the node does not poll: 4 are kept (the first 4), 46 discarded.
-            for id in 100..150 {
+            // 150 commands while the node does not poll: 32 x queue_depth = 128 are kept (the
+            // first), 22 discarded.
+            let kept = 4 * bridge::bus::COMMAND_QUEUE_FACTOR as u32;
+            for id in 100..250 {
                 raw.put(&command_key, command(id)).wait().unwrap();
             }
             let start = Instant::now();
-            while transport.stats().received < before.received + 50 {
+            while transport.stats().received < before.received + 150 {
                 std::thread::sleep(Duration::from_millis(10));
                 assert!(start.elapsed() < Duration::from_secs(20), "{:?}", transport.stats());
             }
@@ -229,8 +231,8 @@ fn incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served() {
                     other => panic!("{other:?}"),
                 })
                 .collect();
-            assert_eq!(ids, vec![100, 101, 102, 103]);
-            assert_eq!(transport.stats().discarded - before.discarded, 46);
+            assert_eq!(ids, (100..100 + kept).collect::<Vec<_>>());
+            assert_eq!(transport.stats().discarded - before.discarded, 150 - u64::from(kept));
 
             // A malformed payload is handed over as it came: rejecting it is the node's job.
             raw.put(&command_key, vec![1u8, 2, 3]).wait().unwrap();

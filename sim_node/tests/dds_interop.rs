@@ -90,8 +90,8 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
 /// pace. Every command is answered with the right verdict (bad ones with a reason naming the
 /// field), no command is discarded, every ack reaches the peer and the twin's MCAP, the twin
 /// runs its 20 s to the end (its lag and real-time factor are printed, not asserted: speed is
-/// for benchmarks), and its telemetry is the run without a bus, message for message. About
-/// 33 s of wall time, in parallel with the other tests of this file (the figures it prints:
+/// for benchmarks), and its telemetry is the run without a bus, message for message. 29–43 s
+/// of wall time, in parallel with the other tests of this file (the figures it prints:
 /// `cargo test -p sim_node --test dds_interop -- --nocapture full_flood`).
 #[test]
 fn cyclonedds_full_flood_10_s_at_10000_per_s() {

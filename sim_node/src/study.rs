@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
+use sim_node::engine::EngineKind;
 use sim_node::sweep::grid::{merge, run_point, run_points, write_spec, SweepSpec};
 use sim_node::sweep::{bisect, slurm};
 use sim_node::validation::runner::{run_case, summary_line, CaseStatus, RunOptions};
@@ -33,6 +34,18 @@ pub struct ValidateArgs {
     /// Reuse results/<id>.json of an earlier run instead of running the case again.
     #[arg(long)]
     reuse: bool,
+    /// Run every selected case with this engine (dem | event) instead of the one its file
+    /// names; a case run with another engine is stored as `<id>@<engine>`.
+    #[arg(long, value_parser = parse_engine)]
+    engine: Option<EngineKind>,
+    /// Stop a run still going after this many wall-clock seconds (the case is reported as an
+    /// error with how far the run got and its events/s); finished runs are kept.
+    #[arg(long)]
+    max_run_wall_s: Option<f64>,
+}
+
+fn parse_engine(s: &str) -> Result<EngineKind, String> {
+    s.parse()
 }
 
 /// `sim_node sweep …`.
@@ -126,17 +139,35 @@ fn validate_inner(args: ValidateArgs) -> Result<i32> {
         budget_core_s: args.budget_core_s,
         jobs: args.jobs.unwrap_or_else(cores).max(1),
         reuse: args.reuse,
+        engine: args.engine,
+        max_run_wall_s: args.max_run_wall_s,
     };
     let mut results = Vec::new();
-    for case in selected {
+    for case in &selected {
         let r = run_case(case, &opts, &progress).with_context(|| format!("case {}", case.id))?;
         println!("{}", summary_line(&r));
         results.push(r);
     }
+    // Results of the same cases run earlier with another engine (`--engine`, ids `<id>@<engine>`)
+    // stay in the report beside them, when stored for the unchanged case.
+    for case in &selected {
+        for kind in [EngineKind::Dem, EngineKind::Event] {
+            if let Some(r) = stored_other_engine(case, kind, &opts) {
+                if !results.iter().any(|x| x.id == r.id) {
+                    println!("{} (stored)", summary_line(&r));
+                    results.push(r);
+                }
+            }
+        }
+    }
+    results.sort_by(|a, b| (a.target, &a.id).cmp(&(b.target, &b.id)));
     let (figures, note) = figures(&args.out, &results);
     let mut command = String::from("sim_node validate");
     if args.quick {
         command.push_str(" --quick");
+    }
+    if let Some(k) = args.engine {
+        command.push_str(&format!(" --engine {}", k.name()));
     }
     for c in &args.cases {
         command.push(' ');
@@ -158,6 +189,24 @@ fn validate_inner(args: ValidateArgs) -> Result<i32> {
     println!("report: {}", args.out.join("report.md").display());
     let bad = results.iter().any(|r| matches!(r.status, CaseStatus::Fail | CaseStatus::Error));
     Ok(if bad { 1 } else { 0 })
+}
+
+/// The stored result of `case` run with `kind` when that is another engine than the case's
+/// own (`results/<id>@<kind>.json`), if it was made from the case as it is now.
+fn stored_other_engine(
+    case: &Case,
+    kind: EngineKind,
+    opts: &RunOptions,
+) -> Option<sim_node::validation::CaseResult> {
+    let resolved = case.resolved(Some(kind)).ok()?;
+    if resolved.id == case.id || opts.engine.is_some_and(|k| k == kind) {
+        return None;
+    }
+    let path = opts.out_dir.join("results").join(format!("{}.json", resolved.id));
+    let r: sim_node::validation::CaseResult =
+        serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    let json = serde_json::to_string(&resolved).ok()?;
+    (r.case_json == json && matches!(r.status, CaseStatus::Pass | CaseStatus::Fail)).then_some(r)
 }
 
 #[cfg(feature = "plots")]
@@ -199,7 +248,7 @@ pub fn sweep(cmd: SweepCommand) -> i32 {
 
 fn run_spec(dir: &Path, spec: &SweepSpec, jobs: usize) -> Result<i32> {
     if let Some(b) = &spec.bisect {
-        let out = bisect::bisect(dir, &spec.base, b, jobs, &progress)?;
+        let out = bisect::bisect(dir, &spec.base, b, jobs, None, &progress)?;
         println!(
             "bisection {}: gas at N = {}, clustered at N = {}, threshold N ≈ {} ({} evaluations)",
             spec.name,
@@ -210,7 +259,7 @@ fn run_spec(dir: &Path, spec: &SweepSpec, jobs: usize) -> Result<i32> {
         );
     } else {
         let points = spec.points()?;
-        let (res, skipped) = run_points(dir, &points, jobs, &progress)?;
+        let (res, skipped) = run_points(dir, &points, jobs, None, &progress)?;
         println!(
             "sweep {}: {} points, {} run now, {} already done",
             spec.name,
@@ -269,7 +318,7 @@ fn sweep_inner(cmd: SweepCommand) -> Result<i32> {
                 println!("point {} already done", p.key);
                 return Ok(0);
             }
-            let r = run_point(&out, p)?;
+            let r = run_point(&out, p, None)?;
             println!("point {}: regime {} in {:.1} s", p.key, r.observables.regime, r.observables.wall_s);
             Ok(0)
         }

@@ -46,7 +46,7 @@ fn quick_subset_passes_and_writes_the_report() {
     // The report: the table with every case and its measured and thesis values.
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains(
-        "| target | case | quantity | measured | thesis | tolerance | result | fidelity | run time |"
+        "| target | case | quantity | measured | thesis | tolerance | result | engine | fidelity | run time |"
     ));
     for id in ids {
         assert!(report.contains(&format!("| {id} |")), "{id} missing from the table:\n{report}");
@@ -55,7 +55,7 @@ fn quick_subset_passes_and_writes_the_report() {
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
     let measured: f64 = cells[4].parse().unwrap();
     assert!((measured - 0.9).abs() <= 0.003, "{row}");
-    assert_eq!(&cells[5..8], &["0.9", "± 0.003", "pass"], "{row}");
+    assert_eq!(&cells[5..10], &["0.9", "± 0.003", "pass", "dem", "paper"], "{row}");
     // Result files, one per case, that the report can be regenerated from.
     for id in ids {
         assert!(out.join("results").join(format!("{id}.json")).is_file());
@@ -134,4 +134,77 @@ fn every_shipped_case_and_sweep_file_loads() {
         let spec = sim_node::sweep::SweepSpec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         assert!(!spec.points().unwrap().is_empty());
     }
+}
+
+#[test]
+fn engine_override_runs_the_event_engine_under_its_own_id_beside_the_dem_result() {
+    let out = fresh_dir("engine");
+    let run = |extra: &[&str]| {
+        Command::new(SIM_NODE)
+            .current_dir(repo_root())
+            .args(["validate", "falcon-aggregate-quick", "--jobs", "1", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["--engine", "event"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    let line = stdout.lines().find(|l| l.contains(" falcon-aggregate-quick@event: [event]")).unwrap();
+    // The event engine gives the thesis's regimes too (gas at η = 0.06, aggregate at 0.16).
+    assert!(line.starts_with("pass"), "{line}");
+    let stored = out.join("results/falcon-aggregate-quick@event.json");
+    let r: sim_node::validation::CaseResult =
+        serde_json::from_str(&std::fs::read_to_string(&stored).unwrap()).unwrap();
+    assert_eq!(r.engine, "event");
+    assert!(r
+        .measurement
+        .unwrap()
+        .notes
+        .iter()
+        .all(|n| n.contains("event engine") && n.contains("events/s")));
+    assert!(!out.join("results/falcon-aggregate-quick.json").exists(), "the DEM result file was written");
+    // A run past its wall-clock limit stops with how far it got, and the case is an error
+    // (the finished point files are removed first, or they would be reused).
+    std::fs::remove_dir_all(out.join("work")).unwrap();
+    let o = run(&["--engine", "event", "--max-run-wall-s", "1e-6"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{stdout}");
+    let line = stdout.lines().find(|l| l.contains("falcon-aggregate-quick@event")).unwrap();
+    assert!(line.starts_with("ERROR") && line.contains("events/s") && line.contains("limit"), "{line}");
+    // A soft-sphere-only measurement refuses the event engine, naming the case.
+    let o = Command::new(SIM_NODE)
+        .current_dir(repo_root())
+        .args(["validate", "binary-collision", "--engine", "event", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("binary-collision") && stderr.contains("soft-sphere"), "{stderr}");
+}
+
+#[test]
+fn shipped_dem_results_stay_reusable_and_event_cases_name_their_engine() {
+    // --reuse takes a stored result only if it was made from the case as it is now: the
+    // engine field must not change the DEM cases' serialised form.
+    let dir = repo_root().join("recordings/validation");
+    let results = repo_root().join("docs/validation/results");
+    let mut checked = 0;
+    for c in sim_node::validation::Case::load_dir(&dir).unwrap() {
+        let resolved = c.resolved(None).unwrap();
+        let label = resolved.measure.engine_label();
+        if c.id.ends_with("-event") {
+            assert_eq!(label, "event", "{}", c.id);
+        }
+        let Ok(text) = std::fs::read_to_string(results.join(format!("{}.json", c.id))) else { continue };
+        let r: sim_node::validation::CaseResult = serde_json::from_str(&text).unwrap();
+        if r.engine.starts_with("soft-sphere") && r.status != sim_node::validation::CaseStatus::NotRun {
+            assert!(label == "dem" || label == "none", "{}: {label}", c.id);
+            assert_eq!(r.case_json, serde_json::to_string(&resolved).unwrap(), "{}: not reusable", c.id);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "only {checked} DEM results checked");
 }

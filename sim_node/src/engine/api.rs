@@ -85,6 +85,10 @@ pub trait Engine: Send {
     fn wall_contacts(&self) -> &[WallContact];
     /// Translational plus rotational kinetic energy (J).
     fn kinetic_energy_j(&self) -> f64;
+    /// Events processed so far, for an event-driven engine (`None` for a time-stepped one).
+    fn events_processed(&self) -> Option<u64> {
+        None
+    }
 }
 
 impl Engine for SoftSphereEngine {

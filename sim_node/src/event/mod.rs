@@ -658,6 +658,9 @@ impl Engine for EventEngine {
     fn kind(&self) -> EngineKind {
         EngineKind::Event
     }
+    fn events_processed(&self) -> Option<u64> {
+        Some(self.stats.events())
+    }
     fn config(&self) -> &SimConfig {
         &self.config
     }

@@ -66,12 +66,14 @@ pub fn evaluations_needed(spec: &BisectSpec) -> usize {
     2 + span.max(1.0).log2().ceil() as usize
 }
 
-/// Runs the bisection in `dir` (the two ends in parallel, then one midpoint at a time).
+/// Runs the bisection in `dir` (the two ends in parallel, then one midpoint at a time);
+/// `max_wall_s` limits each run (see [`RunSetup::run_limited`]).
 pub fn bisect(
     dir: &Path,
     base: &RunSetup,
     spec: &BisectSpec,
     jobs: usize,
+    max_wall_s: Option<f64>,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<BisectOutcome, ValidationError> {
     if spec.n_lo == 0 || spec.n_hi <= spec.n_lo || spec.resolution == 0 {
@@ -82,13 +84,13 @@ pub fn bisect(
         ));
     }
     let ends = [point(base, spec.n_lo), point(base, spec.n_hi)];
-    let (mut evals, _) = run_points(dir, &ends, jobs.min(2), progress)?;
+    let (mut evals, _) = run_points(dir, &ends, jobs.min(2), max_wall_s, progress)?;
     let (mut lo, mut hi) = (spec.n_lo, spec.n_hi);
     let bracket_ok = evals.len() == 2 && !clustered(&evals[0]) && clustered(&evals[1]);
     if bracket_ok {
         while hi - lo > spec.resolution {
             let mid = (lo + hi) / 2;
-            let (r, _) = run_points(dir, &[point(base, mid)], 1, progress)?;
+            let (r, _) = run_points(dir, &[point(base, mid)], 1, max_wall_s, progress)?;
             let Some(r) = r.into_iter().next() else { break };
             if clustered(&r) {
                 hi = mid;
@@ -138,6 +140,8 @@ mod tests {
             dt_s: 1e-6,
             steps: 0,
             wall_s: 0.0,
+            engine: Default::default(),
+            events: None,
         }
     }
 
@@ -160,6 +164,7 @@ mod tests {
             stats_from_s: None,
             fidelity: FidelityName::Fast,
             seed: 0,
+            engine: Default::default(),
         };
         for n in 100..=200 {
             let p = point(&base, n);
@@ -174,7 +179,7 @@ mod tests {
             write_atomic(&path, &serde_json::to_vec(&r).unwrap()).unwrap();
         }
         let spec = BisectSpec { n_lo: 100, n_hi: 200, resolution: 10 };
-        let out = bisect(&dir, &base, &spec, 2, &|_| {}).unwrap();
+        let out = bisect(&dir, &base, &spec, 2, None, &|_| {}).unwrap();
         assert!(out.bracket_ok);
         assert!(out.n_gas < 163 && out.n_clustered >= 163, "{} {}", out.n_gas, out.n_clustered);
         assert!(out.n_clustered - out.n_gas <= 10);
@@ -183,7 +188,7 @@ mod tests {
         assert_eq!(evaluations_needed(&spec), 6);
         // A bracket that does not hold gives no threshold.
         let bad = BisectSpec { n_lo: 170, n_hi: 200, resolution: 10 };
-        let out = bisect(&dir, &base, &bad, 1, &|_| {}).unwrap();
+        let out = bisect(&dir, &base, &bad, 1, None, &|_| {}).unwrap();
         assert!(!out.bracket_ok && out.threshold_n().is_nan());
         let _ = std::fs::remove_dir_all(&dir);
     }

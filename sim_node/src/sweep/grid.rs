@@ -139,9 +139,13 @@ pub fn load_point(dir: &Path, point: &SweepPoint) -> Option<PointResult> {
     (r.setup == point.setup).then_some(r)
 }
 
-/// Runs one point and writes its file.
-pub fn run_point(dir: &Path, point: &SweepPoint) -> Result<PointResult, ValidationError> {
-    let observables = point.setup.run()?;
+/// Runs one point and writes its file; `max_wall_s` as in [`RunSetup::run_limited`].
+pub fn run_point(
+    dir: &Path,
+    point: &SweepPoint,
+    max_wall_s: Option<f64>,
+) -> Result<PointResult, ValidationError> {
+    let observables = point.setup.run_limited(max_wall_s)?;
     let finished_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
@@ -160,11 +164,13 @@ pub fn run_point(dir: &Path, point: &SweepPoint) -> Result<PointResult, Validati
 }
 
 /// Runs every point not yet finished in `dir` on `jobs` worker threads; returns the results
-/// in point order and how many were already done. `progress` gets one line per event.
+/// in point order and how many were already done. `progress` gets one line per event;
+/// `max_wall_s` limits each run (see [`RunSetup::run_limited`]).
 pub fn run_points(
     dir: &Path,
     points: &[SweepPoint],
     jobs: usize,
+    max_wall_s: Option<f64>,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<(Vec<PointResult>, usize), ValidationError> {
     let mut results: Vec<Option<PointResult>> = points.iter().map(|p| load_point(dir, p)).collect();
@@ -186,11 +192,20 @@ pub fn run_points(
                     let Some(&i) = todo.get(k) else { break };
                     let p = &points[i];
                     progress(&format!("point {} start {:?}", p.key, p.params));
-                    let r = run_point(dir, p);
+                    let r = run_point(dir, p, max_wall_s);
                     if let Ok(res) = &r {
+                        let o = &res.observables;
+                        let rate = o
+                            .events
+                            .map(|e| format!(", {e} events, {:.3e} events/s", e as f64 / o.wall_s.max(1e-9)))
+                            .unwrap_or_default();
                         progress(&format!(
-                            "point {} done: regime {} (T_z {:.2}) in {:.1} s",
-                            p.key, res.observables.regime, res.observables.t_z, res.observables.wall_s
+                            "point {} done: regime {} (T_z {:.2}) in {:.1} s ({}{rate})",
+                            p.key,
+                            o.regime,
+                            o.t_z,
+                            o.wall_s,
+                            o.engine.name()
                         ));
                     }
                     let failed = r.is_err();

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::measure::Measure;
 use super::{read_text, ValidationError};
+use crate::engine::EngineKind;
 
 /// One validation case.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -43,6 +44,10 @@ pub struct Case {
     /// Reuse the run files of another case with identical runs (its `work/<id>` folder).
     #[serde(default)]
     pub share_work_with: Option<String>,
+    /// Engine of every run of the case (`dem` | `event`); absent: each run's own `engine`
+    /// (default `dem`). `sim_node validate --engine` overrides both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<EngineKind>,
     /// How the quantities are measured.
     pub measure: Measure,
     /// The comparisons with the thesis.
@@ -208,6 +213,30 @@ impl Case {
             }
         }
         Ok(case)
+    }
+
+    /// The case as it runs with `engine_override` (`sim_node validate --engine`), or with the
+    /// case's own `engine`: every run gets that engine. A case run with another engine than
+    /// its file says is a different case: its id (so its result file and its `work/` folder)
+    /// gets the suffix `@<engine>`, and the DEM results of the file are never overwritten.
+    pub fn resolved(&self, engine_override: Option<EngineKind>) -> Result<Case, ValidationError> {
+        let mut c = self.clone();
+        let own = self.engine;
+        if let Some(k) = engine_override {
+            if k != own.unwrap_or_default() {
+                c.id = format!("{}@{}", self.id, k.name());
+                c.share_work_with = self.share_work_with.as_ref().map(|w| format!("{w}@{}", k.name()));
+            }
+        }
+        if let Some(k) = engine_override.or(own) {
+            c.measure.set_engine(k).map_err(|reason| {
+                ValidationError::invalid(&format!("{}: engine", self.id), k.name(), &reason)
+            })?;
+            if engine_override.is_some() {
+                c.engine = Some(k);
+            }
+        }
+        Ok(c)
     }
 
     /// Every `*.toml` case in `dir`, sorted by target then id.

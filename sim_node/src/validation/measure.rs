@@ -25,7 +25,7 @@ use crate::diagnostics::{
     clustering_criterion_f, clustering_criterion_minimum, kolmogorov_quantile, mean_piston_distance_m,
     phi_star, xi, HaffCooling, PistonCell, PHI_CAGE, PHI_RLP, R0_OVER_R,
 };
-use crate::engine::{CellPreset, GrainInit, SoftSphereEngine, Stiffness, WallId};
+use crate::engine::{CellPreset, EngineKind, GrainInit, SoftSphereEngine, Stiffness, WallId};
 use crate::sweep::bisect::{bisect, evaluations_needed, BisectSpec};
 use crate::sweep::grid::{apply, run_points, SweepPoint};
 
@@ -101,14 +101,34 @@ pub struct ThresholdSet {
     pub bisect: BisectSpec,
 }
 
+/// JSON has no NaN: serde_json writes a NaN as `null`; read `null` back as NaN, so that a
+/// result with a quantity that could not be measured (a bisection whose bracket did not
+/// hold) still loads for `--reuse` and the report.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn vec_nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    Ok(Vec::<Option<f64>>::deserialize(d)?.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+}
+
+fn map_nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, f64>, D::Error> {
+    Ok(BTreeMap::<String, Option<f64>>::deserialize(d)?
+        .into_iter()
+        .map(|(k, v)| (k, v.unwrap_or(f64::NAN)))
+        .collect())
+}
+
 /// A data series for the plots.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Series {
     /// Name.
     pub name: String,
     /// Abscissae.
+    #[serde(deserialize_with = "vec_nan_from_null")]
     pub x: Vec<f64>,
     /// Ordinates.
+    #[serde(deserialize_with = "vec_nan_from_null")]
     pub y: Vec<f64>,
     /// Optional tag per point (regime numeral, …).
     #[serde(default)]
@@ -119,6 +139,7 @@ pub struct Series {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Measurement {
     /// Numeric quantities.
+    #[serde(deserialize_with = "map_nan_from_null")]
     pub numbers: BTreeMap<String, f64>,
     /// Label quantities (regimes).
     pub labels: BTreeMap<String, String>,
@@ -129,6 +150,7 @@ pub struct Measurement {
     /// Time-step settings used.
     pub fidelity: String,
     /// Particle-steps computed.
+    #[serde(deserialize_with = "nan_from_null")]
     pub particle_steps: f64,
     /// Wall-clock time of the simulations (s), summed over runs, including runs reused from
     /// their point files.
@@ -143,9 +165,48 @@ pub struct MeasureContext {
     pub work_dir: PathBuf,
     /// Worker threads.
     pub jobs: usize,
+    /// Wall-clock limit of each run (s), see [`RunSetup::run_limited`].
+    pub max_run_wall_s: Option<f64>,
 }
 
 impl Measure {
+    /// Sets the engine of every run. The binary collision (the soft-sphere contact itself)
+    /// and Haff cooling (started from set velocities) are soft-sphere measurements: `Err`
+    /// with the reason for `event`.
+    pub fn set_engine(&mut self, kind: EngineKind) -> Result<(), String> {
+        match self {
+            Measure::AnalyticConstants => {}
+            Measure::BinaryCollision { .. } | Measure::Haff { .. } => {
+                if kind != EngineKind::Dem {
+                    return Err("this measurement is made on the soft-sphere engine only".into());
+                }
+            }
+            Measure::Runs { runs } => runs.values_mut().for_each(|r| r.engine = kind),
+            Measure::RegimeScan { base, .. } | Measure::Threshold { base, .. } => base.engine = kind,
+            Measure::ThresholdCollapse { sets } => sets.values_mut().for_each(|t| t.base.engine = kind),
+        }
+        Ok(())
+    }
+
+    /// The engines the runs use: `dem`, `event`, `dem+event`, or `none` (analytic values).
+    pub fn engine_label(&self) -> String {
+        let kinds: Vec<EngineKind> = match self {
+            Measure::AnalyticConstants => Vec::new(),
+            Measure::BinaryCollision { .. } | Measure::Haff { .. } => vec![EngineKind::Dem],
+            Measure::Runs { runs } => runs.values().map(|r| r.engine).collect(),
+            Measure::RegimeScan { base, .. } | Measure::Threshold { base, .. } => vec![base.engine],
+            Measure::ThresholdCollapse { sets } => sets.values().map(|t| t.base.engine).collect(),
+        };
+        let dem = kinds.contains(&EngineKind::Dem);
+        let event = kinds.contains(&EngineKind::Event);
+        match (dem, event) {
+            (true, true) => "dem+event".into(),
+            (true, false) => "dem".into(),
+            (false, true) => "event".into(),
+            (false, false) => "none".into(),
+        }
+    }
+
     /// Estimated single-core cost (s).
     pub fn estimated_core_s(&self) -> Result<f64, ValidationError> {
         Ok(match self {
@@ -202,7 +263,7 @@ impl Measure {
                         setup: s.clone(),
                     })
                     .collect();
-                let (res, _) = run_points(&ctx.work_dir, &points, ctx.jobs, progress)?;
+                let (res, _) = run_points(&ctx.work_dir, &points, ctx.jobs, ctx.max_run_wall_s, progress)?;
                 let mut m = Measurement::default();
                 for r in &res {
                     add_run(&mut m, &r.key, &r.setup, &r.observables);
@@ -220,7 +281,7 @@ impl Measure {
                         setup: apply(base, &params)?,
                     });
                 }
-                let (res, _) = run_points(&ctx.work_dir, &points, ctx.jobs, progress)?;
+                let (res, _) = run_points(&ctx.work_dir, &points, ctx.jobs, ctx.max_run_wall_s, progress)?;
                 let mut m = Measurement::default();
                 for r in &res {
                     add_run(
@@ -250,7 +311,11 @@ impl Measure {
             Measure::ThresholdCollapse { sets } => {
                 let mut m = Measurement::default();
                 for (label, t) in sets {
-                    let sub = MeasureContext { work_dir: ctx.work_dir.join(label), jobs: ctx.jobs };
+                    let sub = MeasureContext {
+                        work_dir: ctx.work_dir.join(label),
+                        jobs: ctx.jobs,
+                        max_run_wall_s: ctx.max_run_wall_s,
+                    };
                     threshold_into(&mut m, label, &t.base, &t.bisect, &sub, progress)?;
                 }
                 Ok(m)
@@ -319,7 +384,7 @@ fn add_run(m: &mut Measurement, label: &str, setup: &RunSetup, o: &RunObservable
     }
     m.notes.push(format!(
         "{label}: N = {}, φ = {:.4}, regime {} (T_z = {:.2}, T_xy = {:.2}, K = {:.3}, central/uniform = {:.2}), \
-         cluster {:.0}% of grains at φ_ℓ = {:.3}, z_cl = {:.2} mm, {} samples, {:.0} s wall",
+         cluster {:.0}% of grains at φ_ℓ = {:.3}, z_cl = {:.2} mm, {} samples, {:.0} s wall ({} engine{})",
         o.n,
         o.packing_fraction,
         o.regime,
@@ -331,7 +396,12 @@ fn add_run(m: &mut Measurement, label: &str, setup: &RunSetup, o: &RunObservable
         o.cluster_packing_fraction,
         o.median_z_m * 1e3,
         o.samples,
-        o.wall_s
+        o.wall_s,
+        o.engine.name(),
+        match o.events {
+            Some(ev) => format!(", {ev} events, {:.3e} events/s", ev as f64 / o.wall_s.max(1e-9)),
+            None => String::new(),
+        }
     ));
 }
 
@@ -343,7 +413,7 @@ fn threshold_into(
     ctx: &MeasureContext,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<(), ValidationError> {
-    let out = bisect(&ctx.work_dir, base, spec, ctx.jobs, progress)?;
+    let out = bisect(&ctx.work_dir, base, spec, ctx.jobs, ctx.max_run_wall_s, progress)?;
     let suffix = if label.is_empty() { String::new() } else { format!(".{label}") };
     let n_c = out.threshold_n();
     let cfg = base.sim_config()?;

@@ -67,6 +67,29 @@ pub enum ValidationError {
     /// A diagnostic failed.
     #[error("diagnostics: {0}")]
     Diagnostics(#[from] DiagnosticsError),
+    /// A run went past its wall-clock limit (`--max-run-wall-s`).
+    #[error(
+        "{engine} run of N = {n} stopped after {wall_s:.0} s wall (limit {limit_s:.0} s) at t = {t_s:.3} s of {duration_s} s \
+         (real-time factor {rtf:.3e}){rate}",
+        rtf = t_s / wall_s.max(1e-9),
+        rate = events.map(|e| format!(": {e} events, {:.3e} events/s", e as f64 / wall_s.max(1e-9))).unwrap_or_default()
+    )]
+    TooSlow {
+        /// Engine name.
+        engine: String,
+        /// Grains.
+        n: usize,
+        /// Simulated time reached (s).
+        t_s: f64,
+        /// Simulated duration asked for (s).
+        duration_s: f64,
+        /// Wall-clock time spent (s).
+        wall_s: f64,
+        /// The limit (s).
+        limit_s: f64,
+        /// Events processed (event engine).
+        events: Option<u64>,
+    },
     /// A plot could not be drawn.
     #[error("plot {name}: {message}")]
     Plot {

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::case::{fmt_num, Case, ThesisValue};
 use super::measure::{MeasureContext, Measurement};
 use super::{write_atomic, ValidationError};
+use crate::engine::EngineKind;
 
 /// Outcome of a case.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -98,6 +99,12 @@ pub struct RunOptions {
     pub jobs: usize,
     /// Reuse `results/<id>.json` from an earlier run when present.
     pub reuse: bool,
+    /// Run every case with this engine (`sim_node validate --engine`) instead of the one its
+    /// file names; see [`Case::resolved`] for the ids such runs get.
+    pub engine: Option<EngineKind>,
+    /// Wall-clock limit of each run inside a case (s); a run past it stops the case with an
+    /// error saying how far it got and its events/s.
+    pub max_run_wall_s: Option<f64>,
 }
 
 /// Compares a measurement with a case's expectations.
@@ -128,6 +135,8 @@ pub fn run_case(
     opts: &RunOptions,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<CaseResult, ValidationError> {
+    let resolved = case.resolved(opts.engine)?;
+    let case = &resolved;
     let result_path = opts.out_dir.join("results").join(format!("{}.json", case.id));
     let case_json = serde_json::to_string(case)
         .map_err(|e| ValidationError::Parse { path: case.id.clone(), message: e.to_string() })?;
@@ -154,16 +163,20 @@ pub fn run_case(
         measurement: None,
         estimated_core_s,
         wall_s: 0.0,
-        engine: "soft-sphere DEM (velocity Verlet, calibrated ν)".into(),
+        engine: case.measure.engine_label(),
         deviations: case.deviations.clone(),
         reason: None,
         case_json,
     };
     if estimated_core_s > opts.budget_core_s {
+        let rate = if result.engine == "event" {
+            format!("{:.0} grain-s/s (event engine)", super::setup::EVENT_GRAIN_S_PER_CORE_S)
+        } else {
+            format!("{:.0e} particle-steps/s", super::setup::PARTICLE_STEPS_PER_CORE_S)
+        };
         result.reason = Some(format!(
-            "estimated {} of one core at {:.0e} particle-steps/s (budget {} s)",
+            "estimated {} of one core at {rate} (budget {} s)",
             human_duration(estimated_core_s),
-            super::setup::PARTICLE_STEPS_PER_CORE_S,
             super::case::fmt_given(opts.budget_core_s)
         ));
     } else {
@@ -171,6 +184,7 @@ pub fn run_case(
         let ctx = MeasureContext {
             work_dir: opts.out_dir.join("work").join(case.share_work_with.as_ref().unwrap_or(&case.id)),
             jobs: opts.jobs,
+            max_run_wall_s: opts.max_run_wall_s,
         };
         match case.measure.run(&ctx, progress) {
             Ok(mut m) => {
@@ -195,6 +209,21 @@ pub fn run_case(
     })?;
     write_atomic(&result_path, &json)?;
     Ok(result)
+}
+
+/// The engine of a result as the report writes it: `dem`, `event`, `dem+event`, `none`
+/// (results written before engines could be chosen name the soft-sphere DEM in words, also
+/// for analytic values).
+pub fn engine_name(r: &CaseResult) -> &str {
+    if r.engine.starts_with("soft-sphere") {
+        if r.measurement.as_ref().is_some_and(|m| m.fidelity == "analytic") {
+            "none"
+        } else {
+            "dem"
+        }
+    } else {
+        &r.engine
+    }
 }
 
 /// Wall-clock time of the case's simulations (s), reused runs included.
@@ -233,7 +262,7 @@ pub fn summary_line(r: &CaseResult) -> String {
         CaseStatus::NotRun | CaseStatus::Error => r.reason.clone().unwrap_or_default(),
         _ => format!("{}; {:.1} s", detail.join(", "), run_time_s(r)),
     };
-    format!("{:<7} target {:>2} {}: {}", r.status.word(), r.target, r.id, tail)
+    format!("{:<7} target {:>2} {}: [{}] {}", r.status.word(), r.target, r.id, engine_name(r), tail)
 }
 
 fn unit_sfx(u: &str) -> String {

@@ -15,11 +15,21 @@ use crate::diagnostics::{
     caging_summary, compartment_counts, local_packing_fractions, mark_cluster, median, ClusterConfig,
     PerGrain, PistonCell, RegimeConfig, RigidBox, PHI_CAGE,
 };
-use crate::engine::{CellPreset, ContactTable, Fidelity, SimConfig, SoftSphereEngine};
+use crate::engine::{build_engine, CellPreset, ContactTable, EngineKind, Fidelity, SimConfig};
 
 /// Single-core speed of the soft-sphere engine used for cost estimates (particle-steps/s,
 /// release build; README's measured figure).
 pub const PARTICLE_STEPS_PER_CORE_S: f64 = 7.0e7;
+
+/// Single-core speed of the event-driven engine used for cost estimates, in grain-seconds of
+/// simulated time per second of one core: real time at N = 4000 in the dilute driven gas
+/// (docs/decisions/0005-event-driven-engine.md). Dense clusters cost more per grain (more
+/// collisions per grain and second), so for them this is a lower bound of the cost.
+pub const EVENT_GRAIN_S_PER_CORE_S: f64 = 4000.0;
+
+fn is_dem(k: &EngineKind) -> bool {
+    *k == EngineKind::Dem
+}
 
 /// Which of the thesis's cells (PHYSICS.md §2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,6 +111,10 @@ pub struct RunSetup {
     /// Seed of the random initial placement.
     #[serde(default)]
     pub seed: u64,
+    /// Engine that runs it (`dem` when absent; not written for `dem`, so result files of
+    /// soft-sphere runs made before engines could be chosen still match their setups).
+    #[serde(default, skip_serializing_if = "is_dem")]
+    pub engine: EngineKind,
 }
 
 /// What one run measured.
@@ -141,10 +155,16 @@ pub struct RunObservables {
     pub samples: usize,
     /// Time step (s).
     pub dt_s: f64,
-    /// Engine steps run.
+    /// Engine steps run (clock ticks of dt for the event engine).
     pub steps: u64,
     /// Wall-clock time (s).
     pub wall_s: f64,
+    /// Engine that ran it (`dem` in files written before engines could be chosen).
+    #[serde(default)]
+    pub engine: EngineKind,
+    /// Events processed (collisions, cell crossings, re-predictions; event engine only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub events: Option<u64>,
 }
 
 impl RunSetup {
@@ -271,13 +291,32 @@ impl RunSetup {
         Ok(ContactTable::from_config(&c).min_contact_time_s() / c.integration.steps_per_contact)
     }
 
-    /// Estimated single-core cost (s) at [`PARTICLE_STEPS_PER_CORE_S`].
+    /// Estimated single-core cost (s): at [`PARTICLE_STEPS_PER_CORE_S`] for the soft-sphere
+    /// engine, at [`EVENT_GRAIN_S_PER_CORE_S`] for the event-driven engine.
     pub fn estimated_core_s(&self) -> Result<f64, ValidationError> {
-        Ok(self.n as f64 * self.duration_s / self.dt_s()? / PARTICLE_STEPS_PER_CORE_S)
+        Ok(match self.engine {
+            EngineKind::Dem => self.n as f64 * self.duration_s / self.dt_s()? / PARTICLE_STEPS_PER_CORE_S,
+            EngineKind::Event => {
+                self.sim_config()?;
+                self.n as f64 * self.duration_s / EVENT_GRAIN_S_PER_CORE_S
+            }
+        })
     }
 
     /// Runs the setup and measures it.
     pub fn run(&self) -> Result<RunObservables, ValidationError> {
+        self.run_limited(None)
+    }
+
+    /// Runs the setup and measures it; with `max_wall_s`, a run still going after that many
+    /// wall-clock seconds stops with [`ValidationError::TooSlow`], which says how far it got
+    /// and at how many events per second (the clock is read every half period).
+    pub fn run_limited(&self, max_wall_s: Option<f64>) -> Result<RunObservables, ValidationError> {
+        if let Some(w) = max_wall_s {
+            if !(w.is_finite() && w > 0.0) {
+                return Err(ValidationError::invalid("max_run_wall_s", w, "must be > 0"));
+            }
+        }
         let started = Instant::now();
         let cfg = self.sim_config()?;
         let radius_m = self.radius_m();
@@ -287,7 +326,7 @@ impl RunSetup {
         let half_period_s = 0.5 / f_hz;
         let stats_from_s = self.stats_from_s.unwrap_or(0.5 * self.duration_s);
         let cell = cfg.cell.clone();
-        let mut engine = SoftSphereEngine::new(cfg)?;
+        let mut engine = build_engine(self.engine, cfg)?;
         let dt = engine.dt_s();
         let falcon = matches!(self.cell, CellKind::Falcon);
         let rigid = RigidBox::new(cell.width_x_m, cell.bottom.amplitude_m)?;
@@ -313,8 +352,21 @@ impl RunSetup {
                 break;
             }
             let target_step = (t / dt).round() as u64;
-            if target_step > engine.step_index() {
-                engine.run_steps(target_step - engine.step_index())?;
+            let chunk = ((half_period_s / dt).round() as u64).max(1);
+            while target_step > engine.step_index() {
+                engine.run_steps((target_step - engine.step_index()).min(chunk))?;
+                let wall_s = started.elapsed().as_secs_f64();
+                if let Some(limit) = max_wall_s.filter(|&l| wall_s > l) {
+                    return Err(ValidationError::TooSlow {
+                        engine: self.engine.name().into(),
+                        n: self.n,
+                        t_s: engine.time_s(),
+                        duration_s: self.duration_s,
+                        wall_s,
+                        limit_s: limit,
+                        events: engine.events_processed(),
+                    });
+                }
             }
             let dz = engine.wall_frame().box_dz_m;
             let pos: Vec<Vector3<f64>> =
@@ -384,6 +436,8 @@ impl RunSetup {
             dt_s: dt,
             steps: engine.step_index(),
             wall_s: started.elapsed().as_secs_f64(),
+            engine: self.engine,
+            events: engine.events_processed(),
         })
     }
 }

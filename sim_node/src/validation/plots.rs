@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use super::measure::Series;
-use super::runner::CaseResult;
+use super::runner::{engine_name, CaseResult};
 use super::ValidationError;
 use crate::diagnostics::{clustering_criterion_f, FalconFrontierFit, PistonCell};
 
@@ -53,10 +53,12 @@ fn err(name: &str, e: impl std::fmt::Debug) -> ValidationError {
     ValidationError::Plot { name: name.to_string(), message: format!("{e:?}") }
 }
 
-fn series<'a>(results: &'a [CaseResult], target: u32, name: &str) -> Vec<&'a Series> {
+/// The series `name` of the target's results made by the event engine (`event`) or not.
+fn series<'a>(results: &'a [CaseResult], target: u32, name: &str, event: bool) -> Vec<&'a Series> {
     results
         .iter()
         .filter(|r| r.target == target)
+        .filter(|r| (engine_name(r) == "event") == event)
         .filter_map(|r| r.measurement.as_ref())
         .flat_map(|m| m.series.iter().filter(|s| s.name == name))
         .collect()
@@ -68,6 +70,17 @@ fn regime_colour(tag: &str) -> RGBColor {
         "II" => RGBColor(40, 160, 60),
         "III" => RGBColor(230, 140, 0),
         _ => RGBColor(200, 30, 30),
+    }
+}
+
+/// Markers: filled for the soft-sphere DEM, open rings for the event-driven engine.
+const ENGINES: [(bool, &str); 2] = [(false, "DEM"), (true, "event engine")];
+
+fn marker(c: RGBColor, event: bool) -> ShapeStyle {
+    if event {
+        c.stroke_width(2)
+    } else {
+        c.filled()
     }
 }
 
@@ -148,22 +161,32 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
         ("III", "measured III cluster"),
         ("IV", "measured IV aggregate"),
     ] {
-        let pts: Vec<(f64, f64)> = series(results, 4, "regime_points")
-            .into_iter()
-            .chain(series(results, 7, "regime_points"))
-            .chain(series(results, 6, "regime_points"))
-            .flat_map(|s| {
-                s.x.iter().zip(&s.y).zip(&s.tags).map(|((x, y), t)| (*y, *x, t.clone())).collect::<Vec<_>>()
-            })
-            .filter(|(_, _, t)| t == tag)
-            .map(|(e, r, _)| (e, r))
-            .collect();
-        let c = regime_colour(tag);
-        chart
-            .draw_series(pts.into_iter().map(move |p| Circle::new(p, 6, c.filled())))
-            .map_err(|e| err(name, e))?
-            .label(label)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
+        for (event, engine) in ENGINES {
+            let pts: Vec<(f64, f64)> = series(results, 4, "regime_points", event)
+                .into_iter()
+                .chain(series(results, 7, "regime_points", event))
+                .chain(series(results, 6, "regime_points", event))
+                .flat_map(|s| {
+                    s.x.iter()
+                        .zip(&s.y)
+                        .zip(&s.tags)
+                        .map(|((x, y), t)| (*y, *x, t.clone()))
+                        .collect::<Vec<_>>()
+                })
+                .filter(|(_, _, t)| t == tag)
+                .map(|(e, r, _)| (e, r))
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let c = regime_colour(tag);
+            let size = if event { 9 } else { 6 };
+            chart
+                .draw_series(pts.into_iter().map(move |p| Circle::new(p, size, marker(c, event))))
+                .map_err(|e| err(name, e))?
+                .label(format!("{label} ({engine})"))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(c, event)));
+        }
     }
     chart
         .configure_series_labels()
@@ -221,18 +244,23 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
         .map_err(|e| err(name, e))?
         .label("thesis set S (EPL12: N ≈ 3525)")
         .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, orange.filled()));
-    let pts: Vec<(f64, f64)> = series(results, 13, "threshold_points")
-        .into_iter()
-        .chain(series(results, 14, "threshold_points"))
-        .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
-        .collect();
     let blue = RGBColor(30, 90, 200);
-    chart
-        .draw_series(pts.into_iter().map(move |p| Circle::new(p, 6, blue.filled())))
-        .map_err(|e| err(name, e))?
-        .label("measured here")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 5, blue.filled()));
+    for (event, engine) in ENGINES {
+        let pts: Vec<(f64, f64)> = series(results, 13, "threshold_points", event)
+            .into_iter()
+            .chain(series(results, 14, "threshold_points", event))
+            .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(pts.into_iter().map(move |p| Circle::new(p, 6, marker(blue, event))))
+            .map_err(|e| err(name, e))?
+            .label(format!("measured here ({engine})"))
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(blue, event)));
+    }
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperMiddle)
@@ -281,16 +309,21 @@ fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, Valida
         let band: Vec<(f64, f64)> = (0..=100).map(|i| i as f64 / 100.0).map(|a| (a, model(a) + d)).collect();
         chart.draw_series(LineSeries::new(band, grey)).map_err(|e| err(name, e))?;
     }
-    let pts: Vec<(f64, f64)> = series(results, 19, "z_cl")
-        .into_iter()
-        .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
-        .collect();
     let blue = RGBColor(30, 90, 200);
-    chart
-        .draw_series(pts.into_iter().map(move |p| Circle::new(p, 6, blue.filled())))
-        .map_err(|e| err(name, e))?
-        .label("measured here (median z)")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 5, blue.filled()));
+    for (event, engine) in ENGINES {
+        let pts: Vec<(f64, f64)> = series(results, 19, "z_cl", event)
+            .into_iter()
+            .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(pts.into_iter().map(move |p| Circle::new(p, 6, marker(blue, event))))
+            .map_err(|e| err(name, e))?
+            .label(format!("measured here, median z ({engine})"))
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(blue, event)));
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -347,15 +380,20 @@ fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError
         [RGBColor(200, 30, 30), RGBColor(230, 140, 0), RGBColor(40, 160, 60), RGBColor(30, 90, 200)];
     for (i, c) in colours.iter().enumerate() {
         let c = *c;
-        let pts: Vec<(f64, f64)> = series(results, 16, &format!("occupancy_{}", i + 1))
-            .into_iter()
-            .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
-            .collect();
-        chart
-            .draw_series(pts.into_iter().map(move |p| Circle::new(p, 5, c.filled())))
-            .map_err(|e| err(name, e))?
-            .label(format!("measured, compartment rank {}", i + 1))
-            .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
+        for (event, engine) in ENGINES {
+            let pts: Vec<(f64, f64)> = series(results, 16, &format!("occupancy_{}", i + 1), event)
+                .into_iter()
+                .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()).collect::<Vec<_>>())
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(pts.into_iter().map(move |p| Circle::new(p, 5, marker(c, event))))
+                .map_err(|e| err(name, e))?
+                .label(format!("measured, compartment rank {} ({engine})", i + 1))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(c, event)));
+        }
     }
     chart
         .configure_series_labels()
@@ -379,7 +417,7 @@ fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(name, e))?;
-    let measured = series(results, 23, "haff_measured");
+    let measured = series(results, 23, "haff_measured", false);
     let t_max = measured.iter().flat_map(|s| s.x.iter().copied()).fold(0.1, f64::max) * 1e3;
     let mut chart = ChartBuilder::on(&root)
         .caption("Free cooling of a dilute gas (Haff's law, Ch.1 eq 1.8)", ("sans-serif", 20))
@@ -395,7 +433,7 @@ fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
         .y_desc("⟨|v|⟩ / v₀")
         .draw()
         .map_err(|e| err(name, e))?;
-    let first = |n: &str| series(results, 23, n).into_iter().next().cloned();
+    let first = |n: &str| series(results, 23, n, false).into_iter().next().cloned();
     for (n, label, c) in [
         ("haff_thesis", "thesis τ_H = 2/[v₀(1−ε²)n_Vσ]", RGBColor(200, 30, 30)),
         ("haff_kinetic", "kinetic theory τ = 6/[√2 χ(1−ε²)n_Vσv₀]", BLACK),

@@ -31,7 +31,8 @@ pub struct ValidateArgs {
     /// Worker threads for the runs inside a case (default: all cores).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Reuse results/<id>.json of an earlier run instead of running the case again.
+    /// Reuse results/<id>.json of an earlier run of the unchanged case (pass, fail or error)
+    /// instead of running it again; delete the file to retry a case.
     #[arg(long)]
     reuse: bool,
     /// Run every selected case with this engine (dem | event) instead of the one its file

@@ -173,6 +173,11 @@ fn engine_override_runs_the_event_engine_under_its_own_id_beside_the_dem_result(
     assert_eq!(o.status.code(), Some(1), "{stdout}");
     let line = stdout.lines().find(|l| l.contains("falcon-aggregate-quick@event")).unwrap();
     assert!(line.starts_with("ERROR") && line.contains("events/s") && line.contains("limit"), "{line}");
+    let r: sim_node::validation::CaseResult =
+        serde_json::from_str(&std::fs::read_to_string(&stored).unwrap()).unwrap();
+    assert_eq!(r.status, sim_node::validation::CaseStatus::Error);
+    assert!(r.checks.iter().all(|c| c.measured == "missing" && !c.pass), "{:?}", r.checks);
+    assert_eq!(r.measurement.unwrap().errors.len(), 1);
     // A soft-sphere-only measurement refuses the event engine, naming the case.
     let o = Command::new(SIM_NODE)
         .current_dir(repo_root())

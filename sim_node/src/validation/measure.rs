@@ -156,6 +156,10 @@ pub struct Measurement {
     /// their point files.
     #[serde(default)]
     pub run_wall_s: f64,
+    /// Errors of runs that stopped while the others were measured (the case is an error,
+    /// with the finished runs' comparisons).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<String>,
 }
 
 /// Where and how a measurement runs.
@@ -263,10 +267,32 @@ impl Measure {
                         setup: s.clone(),
                     })
                     .collect();
-                let (res, _) = run_points(&ctx.work_dir, &points, ctx.jobs, ctx.max_run_wall_s, progress)?;
+                // A run that stops (too slow, collapsed) does not discard the finished ones:
+                // they are measured, the stopped run's quantities stay missing, and the error
+                // is kept for the case's status.
+                let (res, error) =
+                    match run_points(&ctx.work_dir, &points, ctx.jobs, ctx.max_run_wall_s, progress) {
+                        Ok((res, _)) => (res, None),
+                        Err(e) => (
+                            points
+                                .iter()
+                                .filter_map(|p| crate::sweep::load_point(&ctx.work_dir, p))
+                                .collect(),
+                            Some(e.to_string()),
+                        ),
+                    };
                 let mut m = Measurement::default();
                 for r in &res {
                     add_run(&mut m, &r.key, &r.setup, &r.observables);
+                }
+                if let Some(e) = error {
+                    let missing: Vec<&str> = points
+                        .iter()
+                        .filter(|p| !res.iter().any(|r| r.key == p.key))
+                        .map(|p| p.key.as_str())
+                        .collect();
+                    m.notes.push(format!("stopped: {e}; runs without a result: {}", missing.join(", ")));
+                    m.errors.push(e);
                 }
                 Ok(m)
             }

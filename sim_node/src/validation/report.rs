@@ -49,7 +49,7 @@ pub fn write_report(
     for r in results {
         let fid = r.measurement.as_ref().map(|m| m.fidelity.as_str()).unwrap_or("–");
         match r.status {
-            CaseStatus::NotRun | CaseStatus::Error => {
+            CaseStatus::NotRun | CaseStatus::Error if r.checks.is_empty() => {
                 let _ = writeln!(
                     s,
                     "| {} | {} | – | – | – | – | **{}**: {} | {} | – | {} |",

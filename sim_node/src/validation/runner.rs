@@ -97,7 +97,8 @@ pub struct RunOptions {
     pub budget_core_s: f64,
     /// Worker threads for the runs inside a case.
     pub jobs: usize,
-    /// Reuse `results/<id>.json` from an earlier run when present.
+    /// Reuse `results/<id>.json` from an earlier run of the unchanged case when present,
+    /// whether it passed, failed or stopped on an error (delete the file to retry).
     pub reuse: bool,
     /// Run every case with this engine (`sim_node validate --engine`) instead of the one its
     /// file names; see [`Case::resolved`] for the ids such runs get.
@@ -145,7 +146,7 @@ pub fn run_case(
             .ok()
             .and_then(|t| serde_json::from_str::<CaseResult>(&t).ok())
         {
-            if r.status != CaseStatus::NotRun && r.status != CaseStatus::Error && r.case_json == case_json {
+            if r.status != CaseStatus::NotRun && r.case_json == case_json {
                 progress(&format!("{}: reusing {}", case.id, result_path.display()));
                 return Ok(r);
             }
@@ -192,8 +193,14 @@ pub fn run_case(
                     m.run_wall_s = started.elapsed().as_secs_f64();
                 }
                 result.checks = compare(case, &m);
-                result.status =
-                    if result.checks.iter().all(|c| c.pass) { CaseStatus::Pass } else { CaseStatus::Fail };
+                result.status = if !m.errors.is_empty() {
+                    result.reason = Some(m.errors.join("; "));
+                    CaseStatus::Error
+                } else if result.checks.iter().all(|c| c.pass) {
+                    CaseStatus::Pass
+                } else {
+                    CaseStatus::Fail
+                };
                 result.measurement = Some(m);
             }
             Err(e) => {
@@ -259,7 +266,11 @@ pub fn summary_line(r: &CaseResult) -> String {
         })
         .collect();
     let tail = match r.status {
-        CaseStatus::NotRun | CaseStatus::Error => r.reason.clone().unwrap_or_default(),
+        CaseStatus::NotRun => r.reason.clone().unwrap_or_default(),
+        CaseStatus::Error if r.checks.is_empty() => r.reason.clone().unwrap_or_default(),
+        CaseStatus::Error => {
+            format!("{}; {}; {:.1} s", r.reason.clone().unwrap_or_default(), detail.join(", "), run_time_s(r))
+        }
         _ => format!("{}; {:.1} s", detail.join(", "), run_time_s(r)),
     };
     format!("{:<7} target {:>2} {}: [{}] {}", r.status.word(), r.target, r.id, engine_name(r), tail)

@@ -118,54 +118,9 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
         .output()
         .unwrap();
     let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
-    let py_out = String::from_utf8_lossy(&py.stdout);
-    let py_err = String::from_utf8_lossy(&py.stderr);
-    eprintln!("{py_err}");
-    assert!(py.status.success(), "dds_interop.py failed ({:?}):\n{py_out}\n{py_err}", py.status);
-    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
-    let flood = &summary["flood"];
-    eprintln!("flood (peer): {flood}");
-    assert_eq!(summary["ok"], true);
-    assert_eq!(flood["sent"], n, "{flood}");
-    assert_eq!(flood["answered"], n, "{flood}");
-    assert_eq!(flood["accepted"], n - n / 10, "{flood}");
-    for k in ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated", "write_errors"] {
-        assert_eq!(flood[k], 0, "{k}: {flood}");
-    }
-    // The flood was what it claims: 100 000 commands in 10 s (within 5 %).
-    let send_s = flood["send_s"].as_f64().unwrap();
-    assert!((send_s - FLOOD_S as f64).abs() < 0.05 * FLOOD_S as f64, "sent in {send_s} s: {flood}");
-    assert!(sim_status.success(), "sim_node: {sim_status:?}");
-
-    let rep = report(&out_bus, "bus-flood");
-    let dds = &rep["transports"]["dds"];
-    let pacing = &rep["pacing"];
-    eprintln!("twin: pacing {pacing}, dds {dds}");
-    // Flood + 1 valid + 4 bad + 1 malformed on the topic, 2 service calls: all taken, none
-    // discarded. On the way out every message is sent or counted as dropped (the peer got
-    // every ack, checked above).
-    let on_bus = n + 8;
-    assert_eq!(dds["received"].as_u64().unwrap(), on_bus, "{dds}");
-    assert_eq!(dds["discarded"], 0, "{dds}");
-    let offered = dds["offered"].as_u64().unwrap();
-    assert_eq!(offered, dds["sent"].as_u64().unwrap() + dds["dropped"].as_u64().unwrap(), "{dds}");
-    assert_eq!(pacing["commands_received"], on_bus);
-    assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
-    assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
-
-    let bus_counts = mcap_counts(&out_bus.join("bus-flood.mcap"));
-    assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
-    let out_ref = temp_dir(SUITE, "flood-ref");
-    let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
-    assert!(st.success());
-    let ref_counts = mcap_counts(&out_ref.join("bus-flood.mcap"));
-    assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
-    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
-    let total: u64 = telemetry(&bus_counts).values().sum();
-    eprintln!(
-        "telemetry: {total} messages on {} topics, identical to the run without a bus",
-        bus_counts.len() - 2
-    );
+    let peer_zero =
+        ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated", "write_errors"];
+    check_full_flood(&py, sim_status, SUITE, &proto, &out_bus, "dds", n, FLOOD_S as f64, &peer_zero);
 }
 
 /// `bridge record` of a twin on the bus has the twin's topics and message counts: every

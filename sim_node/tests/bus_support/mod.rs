@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The `sim_node` binary under test.
@@ -122,4 +122,72 @@ pub fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
         .filter(|(t, _)| !t.ends_with("/drive/ack") && !t.ends_with("/drive/command"))
         .map(|(t, n)| (t.clone(), *n))
         .collect()
+}
+
+/// The checks of a full-size command flood (`bus-flood.toml`, `n` commands sent in `flood_s`
+/// by the peer whose output is `py`, every tenth bad, plus the peer's 8 other commands: 1
+/// valid, 4 bad, 1 malformed, 2 service calls): the peer got a right answer to every command
+/// (`peer_zero` are the peer's counters that must be 0), the flood ran at its rate (within
+/// 5 %), the twin took every command (`transport`'s counters in its report), ran its 20 s to
+/// the end, recorded every command and ack, and its telemetry is the run without a bus,
+/// message for message. `suite` names the temp dir of that reference run.
+#[allow(clippy::too_many_arguments)]
+pub fn check_full_flood(
+    py: &Output,
+    sim_status: ExitStatus,
+    suite: &str,
+    proto: &Path,
+    out_bus: &Path,
+    transport: &str,
+    n: u64,
+    flood_s: f64,
+    peer_zero: &[&str],
+) {
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    eprintln!("{py_err}");
+    assert!(py.status.success(), "the {transport} peer failed ({:?}):\n{py_out}\n{py_err}", py.status);
+    let summary: serde_json::Value = serde_json::from_str(py_out.lines().last().unwrap()).unwrap();
+    let flood = &summary["flood"];
+    eprintln!("flood (peer): {flood}");
+    assert_eq!(summary["ok"], true);
+    assert_eq!(flood["sent"], n, "{flood}");
+    assert_eq!(flood["answered"], n, "{flood}");
+    assert_eq!(flood["accepted"], n - n / 10, "{flood}");
+    for k in peer_zero {
+        assert_eq!(flood[*k], 0, "{k}: {flood}");
+    }
+    // The flood was what it claims: n commands in flood_s (within 5 %).
+    let send_s = flood["send_s"].as_f64().unwrap();
+    assert!((send_s - flood_s).abs() < 0.05 * flood_s, "sent in {send_s} s: {flood}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+
+    let rep = report(out_bus, "bus-flood");
+    let t = &rep["transports"][transport];
+    let pacing = &rep["pacing"];
+    eprintln!("twin: pacing {pacing}, {transport} {t}");
+    // Every command on the bus taken, none discarded; on the way out every message is sent or
+    // counted as dropped (the peer got every ack, checked above).
+    let on_bus = n + 8;
+    assert_eq!(t["received"].as_u64().unwrap(), on_bus, "{t}");
+    assert_eq!(t["discarded"], 0, "{t}");
+    let offered = t["offered"].as_u64().unwrap();
+    assert_eq!(offered, t["sent"].as_u64().unwrap() + t["dropped"].as_u64().unwrap(), "{t}");
+    assert_eq!(pacing["commands_received"], on_bus);
+    assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
+    assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
+
+    let bus_counts = mcap_counts(&out_bus.join("bus-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
+    let out_ref = temp_dir(suite, "flood-ref");
+    let st = sim_node(proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let ref_counts = mcap_counts(&out_ref.join("bus-flood.mcap"));
+    assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
+    assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
+    let total: u64 = telemetry(&bus_counts).values().sum();
+    eprintln!(
+        "telemetry: {total} messages on {} topics, identical to the run without a bus",
+        bus_counts.len() - 2
+    );
 }

@@ -15,6 +15,9 @@
 //! Transports know the catalogue's topics ([`msgs::catalogue::TopicSpec`]: names, types, type
 //! hashes, QoS) but nothing of the physics.
 
+#[cfg(any(feature = "dds", feature = "zenoh"))]
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use msgs::catalogue::TopicSpec;
 
 /// Error of a transport. Carries the transport's own message; the libraries' error types stay
@@ -149,6 +152,32 @@ pub struct TransportStats {
     pub received: u64,
     /// Received payloads discarded by the transport itself (e.g. incoming buffer full).
     pub discarded: u64,
+}
+
+/// The live counters behind [`TransportStats`], shared between a transport, its worker thread
+/// and its network callbacks.
+#[cfg(any(feature = "dds", feature = "zenoh"))]
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    pub(crate) offered: AtomicU64,
+    pub(crate) sent: AtomicU64,
+    pub(crate) dropped: AtomicU64,
+    pub(crate) received: AtomicU64,
+    pub(crate) discarded: AtomicU64,
+}
+
+#[cfg(any(feature = "dds", feature = "zenoh"))]
+impl Counters {
+    /// The counts now.
+    pub(crate) fn snapshot(&self) -> TransportStats {
+        TransportStats {
+            offered: self.offered.load(Ordering::Relaxed),
+            sent: self.sent.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+            received: self.received.load(Ordering::Relaxed),
+            discarded: self.discarded.load(Ordering::Relaxed),
+        }
+    }
 }
 
 /// A network transport of the twin. See the module documentation for the rules.

@@ -36,7 +36,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
 use crate::bus::{
-    BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
+    BusConfig, BusError, Counters, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
     COMMAND_QUEUE_FACTOR,
 };
 
@@ -244,27 +244,6 @@ fn create_subscription(
         .create_topic(&ros_name(spec)?, message_type(spec)?, &q)
         .map_err(|e| declare_err(&spec.name, format!("{e:?}")))?;
     node.create_subscription::<RawCdr>(&topic, Some(q)).map_err(|e| declare_err(&spec.name, format!("{e:?}")))
-}
-
-#[derive(Default)]
-struct Counters {
-    offered: AtomicU64,
-    sent: AtomicU64,
-    dropped: AtomicU64,
-    received: AtomicU64,
-    discarded: AtomicU64,
-}
-
-impl Counters {
-    fn snapshot(&self) -> TransportStats {
-        TransportStats {
-            offered: self.offered.load(Ordering::Relaxed),
-            sent: self.sent.load(Ordering::Relaxed),
-            dropped: self.dropped.load(Ordering::Relaxed),
-            received: self.received.load(Ordering::Relaxed),
-            discarded: self.discarded.load(Ordering::Relaxed),
-        }
-    }
 }
 
 /// What the caller hands the worker.

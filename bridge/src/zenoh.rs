@@ -51,7 +51,7 @@ use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, Mis
 
 use crate::bus::inbox::{inbox, InboxReceiver};
 use crate::bus::{
-    BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
+    BusConfig, BusError, Counters, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
     COMMAND_QUEUE_FACTOR,
 };
 use crate::rmw_zenoh::{data_key, gid_from_token, Attachment, EntityKind, NodeIdentity, GID_LEN};
@@ -226,28 +226,6 @@ fn entity_token(
     let token = node.entity_token(entity_id, kind, &spec.name, &dds, &hash, &spec.qos);
     let gid = gid_from_token(&token);
     Ok((token, gid))
-}
-
-/// Counters shared between the caller, the worker and Zenoh's callbacks.
-#[derive(Default)]
-struct Counters {
-    offered: AtomicU64,
-    sent: AtomicU64,
-    dropped: AtomicU64,
-    received: AtomicU64,
-    discarded: AtomicU64,
-}
-
-impl Counters {
-    fn snapshot(&self) -> TransportStats {
-        TransportStats {
-            offered: self.offered.load(Ordering::Relaxed),
-            sent: self.sent.load(Ordering::Relaxed),
-            dropped: self.dropped.load(Ordering::Relaxed),
-            received: self.received.load(Ordering::Relaxed),
-            discarded: self.discarded.load(Ordering::Relaxed),
-        }
-    }
 }
 
 /// Heartbeat period of a TRANSIENT_LOCAL publisher (rmw_zenoh's

@@ -49,6 +49,22 @@ pub fn register_font() -> Option<PathBuf> {
     .clone()
 }
 
+/// Draws the legend of `chart` at `position` in the style of every figure of the report.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    name: &str,
+) -> Result<(), ValidationError> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|e| err(name, e))
+}
+
 fn err(name: &str, e: impl std::fmt::Debug) -> ValidationError {
     ValidationError::Plot { name: name.to_string(), message: format!("{e:?}") }
 }
@@ -188,14 +204,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
                 .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(c, event)));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| err(name, e))?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight, name)?;
     root.present().map_err(|e| err(name, e))?;
     Ok(Figure {
         file: name.into(),
@@ -261,14 +270,7 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
             .label(format!("measured here ({engine})"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(blue, event)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperMiddle)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| err(name, e))?;
+    legend(&mut chart, SeriesLabelPosition::UpperMiddle, name)?;
     root.present().map_err(|e| err(name, e))?;
     Ok(Figure {
         file: name.into(),
@@ -324,13 +326,7 @@ fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, Valida
             .label(format!("measured here, median z ({engine})"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(blue, event)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| err(name, e))?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, name)?;
     root.present().map_err(|e| err(name, e))?;
     Ok(Figure {
         file: name.into(),
@@ -395,13 +391,7 @@ fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError
                 .legend(move |(x, y)| Circle::new((x + 10, y), 5, marker(c, event)));
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| err(name, e))?;
+    legend(&mut chart, SeriesLabelPosition::MiddleRight, name)?;
     root.present().map_err(|e| err(name, e))?;
     Ok(Figure {
         file: name.into(),
@@ -457,14 +447,7 @@ fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
             .label("measured here")
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| err(name, e))?;
+    legend(&mut chart, SeriesLabelPosition::LowerLeft, name)?;
     root.present().map_err(|e| err(name, e))?;
     Ok(Figure {
         file: name.into(),

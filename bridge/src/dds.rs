@@ -42,8 +42,11 @@ use crate::bus::{
 
 const NAME: &str = "dds";
 
-/// How long the node stays on the bus after the last message was written, at shutdown.
-const LINGER: Duration = Duration::from_millis(500);
+/// How long the node stays on the bus after the last message was written, at shutdown: longer
+/// than RustDDS's heartbeat period (1 s), so that a reader that lost the last datagram (and
+/// with it the heartbeat that announced it) hears the next heartbeat and asks for the repair.
+/// ros2-client does not expose the writers' wait-for-acknowledgements.
+const LINGER: Duration = Duration::from_millis(1500);
 
 /// Largest payload accepted from the network (bytes); a longer one is truncated to this and
 /// will fail to decode in the node.
@@ -275,11 +278,32 @@ impl std::fmt::Debug for DdsTransport {
     }
 }
 
+/// One publisher of the node, and what it has written.
+struct Writer {
+    publisher: Publisher<RawCdr>,
+    /// When the first sample was written.
+    first_at: Option<Instant>,
+    /// Samples written (saturating).
+    written: u64,
+}
+
+/// How long the second sample of a writer waits after its first. RustDDS batches what a writer
+/// has queued into one datagram with a trailing HEARTBEAT that announces every sample queued
+/// so far. A Cyclone DDS volatile reader that has seen no heartbeat of that writer since it
+/// matched it (RustDDS sends one when *it* matches the reader, which is often before Cyclone
+/// has matched the writer, and none while nothing is unacknowledged) takes the first heartbeat
+/// it sees as its starting point and skips every sample it announces that has not arrived yet.
+/// So when two samples are written back to back (a replay's two `drive/ack` at t = 0), the
+/// second was lost for good in about one replay of eight. With the first sample alone in its
+/// datagram, the first heartbeat announces only what arrived with it. Costs at most this once
+/// per writer, at start.
+const FIRST_SAMPLE_ALONE: Duration = Duration::from_millis(2);
+
 struct Worker {
     // Kept alive for the node's lifetime.
     _ctx: Context,
     _node: Node,
-    publishers: Vec<(String, Publisher<RawCdr>)>,
+    publishers: Vec<Writer>,
     commands: Option<(String, Subscription<RawCdr>)>,
     server: Option<(String, Server<RawCdr, RawCdr>)>,
     replies: HashMap<u64, RmwRequestId>,
@@ -316,7 +340,11 @@ impl DdsTransport {
                     let mut index = HashMap::new();
                     for spec in cat.by_direction(Direction::Published) {
                         index.insert(spec.key, publishers.len());
-                        publishers.push((spec.name.clone(), create_publisher(&mut node, spec)?));
+                        publishers.push(Writer {
+                            publisher: create_publisher(&mut node, spec)?,
+                            first_at: None,
+                            written: 0,
+                        });
                     }
                     let commands = match cat.get(TopicKey::DriveCommand) {
                         Some(spec) => Some((spec.name.clone(), create_subscription(&mut node, spec, depth)?)),
@@ -453,8 +481,18 @@ impl Worker {
 
     fn publish(&mut self, m: Outgoing, counters: &Counters) {
         let Outgoing::Publish { index, payload } = m;
-        let Some((_, p)) = self.publishers.get(index) else { return };
-        match p.publish(payload) {
+        let Some(w) = self.publishers.get_mut(index) else { return };
+        // The first sample of each writer goes out alone (see FIRST_SAMPLE_ALONE).
+        if w.written == 1 {
+            if let Some(first) = w.first_at {
+                std::thread::sleep(FIRST_SAMPLE_ALONE.saturating_sub(first.elapsed()));
+            }
+        }
+        if w.written == 0 {
+            w.first_at = Some(Instant::now());
+        }
+        w.written = w.written.saturating_add(1);
+        match w.publisher.publish(payload) {
             Ok(()) => counters.sent.fetch_add(1, Ordering::Relaxed),
             Err(_) => counters.dropped.fetch_add(1, Ordering::Relaxed),
         };

@@ -106,6 +106,12 @@ struct ReplayArgs {
     /// --bus-wait-s), or after --bus-wait-s with a warning naming the topics still without.
     #[arg(long, default_value_t = 0, value_name = "N")]
     wait_subscribers: usize,
+    /// With --wait-subscribers: seconds to wait more once the subscribers are there (0 to 60),
+    /// before the first message. Discovery is two-sided: the replay sees a reader before that
+    /// reader has matched the replay's writers, and a volatile reader misses what was published
+    /// before it matched. Like `ros2 bag play --delay`.
+    #[arg(long, default_value_t = 0.5, value_name = "S")]
+    settle_s: f64,
     #[command(flatten)]
     rerun: RerunArgs,
 }
@@ -244,12 +250,13 @@ fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFi
     let t0 = std::time::Instant::now();
     let missing = bus.wait_for_subscribers(&names, args.wait_subscribers, wait);
     if missing.is_empty() {
-        // A reader discovered is matched by its writer a moment later.
-        std::thread::sleep(SUBSCRIBER_GRACE);
+        let found_s = t0.elapsed().as_secs_f64();
+        // The readers found must also match the replay's writers (and, when reliable, hear
+        // their first heartbeat) before the first message.
+        std::thread::sleep(Duration::from_secs_f64(args.settle_s));
         eprintln!(
-            "subscribers: {} on each replayed topic after {:.2} s",
-            args.wait_subscribers,
-            t0.elapsed().as_secs_f64()
+            "subscribers: {} on each replayed topic after {found_s:.2} s; first message {:.2} s later (--settle-s)",
+            args.wait_subscribers, args.settle_s
         );
     } else {
         eprintln!(
@@ -261,10 +268,6 @@ fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFi
     }
     Ok(())
 }
-
-/// Between a subscriber's discovery and the first message (RustDDS matches a discovered reader
-/// to its writers just after).
-const SUBSCRIBER_GRACE: Duration = Duration::from_millis(200);
 
 fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     let stop = Arc::new(AtomicBool::new(false));
@@ -289,6 +292,26 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         }
         .into());
     }
+    if !(0.0..=60.0).contains(&args.settle_s) {
+        return Err(replay::ReplayError::Invalid {
+            what: "--settle-s",
+            value: args.settle_s.to_string(),
+            reason: "0 to 60 seconds",
+        }
+        .into());
+    }
+    let has_sink = args.to_mcap.is_some()
+        || args.ros2
+        || args.zenoh.is_some()
+        || args.rerun.rerun_save.is_some()
+        || args.rerun.rerun_connect.is_some();
+    if !has_sink {
+        // Bad arguments, found before the file is read or any bus joined.
+        eprintln!(
+            "error: nothing to replay into: give --to-mcap, --rerun-save, --rerun-connect, --ros2 or --zenoh CONFIG"
+        );
+        return Ok(2);
+    }
     let catalogue =
         Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
     let bytes = replay::load(&args.file)?;
@@ -311,9 +334,8 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         sinks.push(r);
     }
     if sinks.is_empty() {
-        bail!(
-            "nothing to replay into: give --to-mcap, --rerun-save, --rerun-connect, --ros2 or --zenoh CONFIG"
-        );
+        // Every sink asked for is open (`has_sink` above), so this is a bug, reported as one.
+        bail!("internal error: no sink open although one was asked for");
     }
     let result = replay::replay(&args.file, &bytes, &options, &mut sinks);
     drop(sinks);

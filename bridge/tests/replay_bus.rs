@@ -150,7 +150,8 @@ fn replay_and_check(bus: Bus) {
     replay.arg("replay").arg(&rec).args(["--rate", "1"]).env("ROS_DOMAIN_ID", DOMAIN);
     match bus {
         // Until the replay's DDS participant has discovered the receiver's reader on every
-        // topic (a loaded machine can take seconds).
+        // topic (a loaded machine can take seconds), then --settle-s (0.5 s) for the
+        // receiver's readers to match the replay's writers.
         Bus::Dds => replay.args(["--ros2", "--wait-subscribers", "1", "--bus-wait-s", "30"]),
         // Zenoh cannot tell: the receiver listens before the replay connects and declares its
         // subscribers at once; 2 s for that.

@@ -1,6 +1,8 @@
 //! `bridge replay` refuses bad arguments with a message naming them, before it opens any bus
 //! (none of these runs reaches the network) and without writing an output file.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -6,7 +6,7 @@
 //! * T_xy: the x positions against the y positions (two-sample test).
 //!
 //! The thesis's statistic is binned: the samples are put in k equal classes
-//! (default k = 100), the empirical CDF F is read at the k class edges and
+//! (default k = [`CALIBRATED_CLASSES`] = 313), the empirical CDF F is read at the k class edges and
 //! compared with the reference, D = max |F − U| over the edges, and
 //! **T = D·√(k/2)**; H0 is rejected when T > K_α. Note that T does not grow
 //! with the number of samples — it compares shapes only, which is why A9 asks
@@ -115,8 +115,18 @@ pub fn kolmogorov_quantile(alpha: f64) -> Option<f64> {
     Some(0.5 * (lo + hi))
 }
 
-/// Settings of a KS test (PHYSICS.md §4.2, A9). `Default`: k = 100 classes,
-/// α = 0.01.
+/// The number of classes k of the thesis's binned KS statistic, calibrated once as PHYSICS.md
+/// A9 asks and frozen: the k for which T_z of the reference set S (ℓ = 30, A = 5, L = 40 mm,
+/// R = 0.5 mm, f = 10 Hz, ε = 0.9) reaches K_0.01 at N = 3525, EPL12's gas → cluster
+/// threshold. T_z was measured at k = 100 for N = 2500 … 4500 (event engine, 10 s runs,
+/// statistics from 5 s, `recordings/sweeps/ks-classes-calibration.toml`); a straight line
+/// through the seven points gives T_z(3525) = 0.920 at k = 100, and since T = D·√(k/2) with D
+/// the shape's distance, k = 100·(1.628/0.920)² = 313. The thesis does not give k;
+/// docs/decisions/0009-ks-classes.md has the data and what the calibration changed.
+pub const CALIBRATED_CLASSES: usize = 313;
+
+/// Settings of a KS test (PHYSICS.md §4.2, A9). `Default`: k = [`CALIBRATED_CLASSES`]
+/// classes, α = 0.01.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KsConfig {
     /// Number of equal classes k of the histogram (≥ 1).
@@ -127,7 +137,7 @@ pub struct KsConfig {
 
 impl Default for KsConfig {
     fn default() -> Self {
-        Self { classes: 100, alpha: 0.01 }
+        Self { classes: CALIBRATED_CLASSES, alpha: 0.01 }
     }
 }
 
@@ -453,7 +463,7 @@ mod tests {
 
     #[test]
     fn uniform_sample_is_a_gas_and_slab_is_a_cluster() {
-        // PHYSICS.md §4.2: set S, constraint-free zone |z| ≤ 15 mm, k = 100, α = 0.01.
+        // PHYSICS.md §4.2: set S, constraint-free zone |z| ≤ 15 mm, k calibrated, α = 0.01.
         let zone = PistonCell::set_s().constraint_free_zone();
         let cfg = KsConfig::default();
         let gas = uniform_gas(4000, 7);
@@ -463,13 +473,14 @@ mod tests {
         // About 4000 × 30/49 grains fall in the zone.
         assert!(r.n_used > 2200 && r.n_used < 2700, "{}", r.n_used);
 
-        // Slab |z| < 3 mm: F(−3 mm) = 0 vs U = 0.4, so T ≈ 0.4·√50 = 2.83.
+        // Slab |z| < 3 mm: F(−3 mm) = 0 vs U = 0.4, so T ≈ 0.4·√(k/2) (2.83 at k = 100).
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let slab: Vec<Vector3<f64>> =
             (0..4000).map(|_| Vector3::new(0.0, 0.0, rng.random_range(-0.003..0.003))).collect();
         let r = ks_uniform_z(&slab, zone, &cfg).unwrap();
         assert!(r.rejects);
-        assert!((r.statistic - 0.4 * 50_f64.sqrt()).abs() < 0.05, "{}", r.statistic);
+        let expected = 0.4 * (cfg.classes as f64 / 2.0).sqrt();
+        assert!((r.statistic - expected).abs() < 0.05 * expected / 2.83, "{} vs {expected}", r.statistic);
         assert_eq!(r.n_used, 4000);
     }
 

@@ -49,7 +49,7 @@ pub use kinetics::{
 };
 pub use ks::{
     kolmogorov_cdf, kolmogorov_quantile, kolmogorov_survival, ks_two_sample, ks_two_sample_xy, ks_uniform_1d,
-    ks_uniform_z, KsConfig, KsResult, TwoSampleKs, K_0_01, K_0_05,
+    ks_uniform_z, KsConfig, KsResult, TwoSampleKs, CALIBRATED_CLASSES, K_0_01, K_0_05,
 };
 pub use models::{
     asymmetric_cluster_position_m, clustering_criterion_f, clustering_criterion_minimum,

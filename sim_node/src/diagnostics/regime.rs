@@ -103,8 +103,8 @@ impl fmt::Display for Regime {
     }
 }
 
-/// Settings of the regime classifier (PHYSICS.md §4.2, A9). `Default`: k = 100,
-/// α = 0.01 for both tests, central class = 10 % of the range, aggregate when
+/// Settings of the regime classifier (PHYSICS.md §4.2, A9). `Default`: k =
+/// [`super::ks::CALIBRATED_CLASSES`] (313), α = 0.01 for both tests, central class = 10 % of the range, aggregate when
 /// the central class holds less than half the uniform density.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RegimeConfig {

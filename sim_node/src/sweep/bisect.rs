@@ -128,6 +128,7 @@ mod tests {
             t_z: 0.0,
             t_xy: 0.0,
             ks_threshold: 1.628,
+            ks_classes: crate::diagnostics::CALIBRATED_CLASSES,
             central_density_ratio: 1.0,
             cluster_fraction: 0.0,
             cluster_packing_fraction: 0.0,

@@ -132,11 +132,14 @@ pub fn point_path(dir: &Path, key: &str) -> PathBuf {
     dir.join("points").join(format!("{key}.json"))
 }
 
-/// A finished point's result, if its file exists, parses and is for the same setup.
+/// A finished point's result, if its file exists, parses, is for the same setup and used the
+/// calibrated number of KS classes.
 pub fn load_point(dir: &Path, point: &SweepPoint) -> Option<PointResult> {
     let text = std::fs::read_to_string(point_path(dir, &point.key)).ok()?;
     let r: PointResult = serde_json::from_str(&text).ok()?;
-    (r.setup == point.setup).then_some(r)
+    // A point whose statistics used another number of KS classes is stale: run it again.
+    (r.setup == point.setup && r.observables.ks_classes == crate::diagnostics::CALIBRATED_CLASSES)
+        .then_some(r)
 }
 
 /// Runs one point and writes its file; `max_wall_s` as in [`RunSetup::run_limited`].

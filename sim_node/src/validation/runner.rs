@@ -86,6 +86,15 @@ pub struct CaseResult {
     /// The case as it was run (JSON), so that `--reuse` only reuses results of an unchanged case.
     #[serde(default)]
     pub case_json: String,
+    /// Number of KS classes k of the regime tests (results written before k was calibrated
+    /// read as 100 and are not reused).
+    #[serde(default = "uncalibrated_ks_classes")]
+    pub ks_classes: usize,
+}
+
+/// The k of result files written before k was calibrated.
+fn uncalibrated_ks_classes() -> usize {
+    100
 }
 
 /// Options of a validation run.
@@ -146,7 +155,10 @@ pub fn run_case(
             .ok()
             .and_then(|t| serde_json::from_str::<CaseResult>(&t).ok())
         {
-            if r.status != CaseStatus::NotRun && r.case_json == case_json {
+            if r.status != CaseStatus::NotRun
+                && r.case_json == case_json
+                && r.ks_classes == crate::diagnostics::CALIBRATED_CLASSES
+            {
                 progress(&format!("{}: reusing {}", case.id, result_path.display()));
                 return Ok(r);
             }
@@ -168,6 +180,7 @@ pub fn run_case(
         deviations: case.deviations.clone(),
         reason: None,
         case_json,
+        ks_classes: crate::diagnostics::CALIBRATED_CLASSES,
     };
     if estimated_core_s > opts.budget_core_s {
         let rate = if result.engine == "event" {

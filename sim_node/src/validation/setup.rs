@@ -134,6 +134,10 @@ pub struct RunObservables {
     pub t_xy: f64,
     /// K_0.01, the critical value both are compared with.
     pub ks_threshold: f64,
+    /// Number of KS classes k the statistics were computed with (files written before k was
+    /// calibrated read as 100, and are not reused: see `sweep::load_point`).
+    #[serde(default = "uncalibrated_ks_classes")]
+    pub ks_classes: usize,
     /// Central-class density over uniform.
     pub central_density_ratio: f64,
     /// Cluster fraction N_cl/N of the proximity rule, mean over the samples (§4.3).
@@ -165,6 +169,11 @@ pub struct RunObservables {
     /// Events processed (collisions, cell crossings, re-predictions; event engine only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub events: Option<u64>,
+}
+
+/// The k of result files written before k was calibrated (PHYSICS.md A9's first guess).
+fn uncalibrated_ks_classes() -> usize {
+    100
 }
 
 impl RunSetup {
@@ -424,6 +433,7 @@ impl RunSetup {
             t_z: rep.t_z.statistic,
             t_xy: rep.t_xy.statistic,
             ks_threshold: rep.t_z.threshold,
+            ks_classes: rep.t_z.classes,
             central_density_ratio: rep.central_density_ratio,
             cluster_fraction: cl_frac / s,
             cluster_packing_fraction: cl_phi / s,

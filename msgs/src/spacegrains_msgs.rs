@@ -158,7 +158,8 @@ pub struct ScienceTelemetry {
     /// Simulated time of the grain snapshot, frame `cell`.
     pub header: Header,
     /// T_z = D·√(k/2): KS statistic of the grain z positions against a uniform distribution
-    /// over the constraint-free zone, k = 100 classes (PHYSICS.md §4.2); NaN if not computed.
+    /// over the constraint-free zone, k = 313 classes (calibrated, PHYSICS.md §4.2, A9); NaN if
+    /// not computed.
     pub ks_statistic_z: f64,
     /// T_xy: two-sample KS statistic between the grains' x and y position distributions,
     /// scaled as T_z; NaN if not computed.

@@ -10,6 +10,15 @@ use super::{write_atomic, ValidationError};
 /// A figure to embed: file name and caption.
 pub type FigureRef = (String, String);
 
+/// " (k = 100)" for a result computed with another number of KS classes than today's.
+fn older_k(r: &CaseResult) -> String {
+    if r.ks_classes != crate::diagnostics::CALIBRATED_CLASSES && r.measurement.is_some() {
+        format!(" (k = {})", r.ks_classes)
+    } else {
+        String::new()
+    }
+}
+
 /// Writes `dir/report.md` for `results`; `figures` are PNGs already in `dir`; `command`
 /// is the command line that regenerates the report; `context` says what machine and build
 /// produced it.
@@ -66,9 +75,14 @@ pub fn write_report(
                 for (i, c) in r.checks.iter().enumerate() {
                     let unit = if c.unit.is_empty() { String::new() } else { format!(" {}", c.unit) };
                     let (id, eng, fid_cell, time) = if i == 0 {
-                        (r.id.as_str(), engine_name(r), fid, format!("{:.1} s", run_time_s(r)))
+                        (
+                            r.id.as_str(),
+                            format!("{}{}", engine_name(r), older_k(r)),
+                            fid,
+                            format!("{:.1} s", run_time_s(r)),
+                        )
                     } else {
-                        ("", "", "", String::new())
+                        ("", String::new(), "", String::new())
                     };
                     let _ = writeln!(
                         s,
@@ -112,6 +126,15 @@ pub fn write_report(
         let _ = writeln!(s, "### Target {} — {} (`{}`): {}\n", r.target, r.title, r.id, r.status.word());
         let _ = writeln!(s, "Source: {}.", r.source);
         let _ = writeln!(s, "Engine: {}.", engine_name(r));
+        if r.ks_classes != crate::diagnostics::CALIBRATED_CLASSES && r.measurement.is_some() {
+            let _ = writeln!(
+                s,
+                "Run with k = {} KS classes, before k was calibrated to {} (docs/decisions/0009-ks-classes.md): \
+                 its regime labels are the old test's; its checks do not use the regime.",
+                r.ks_classes,
+                crate::diagnostics::CALIBRATED_CLASSES
+            );
+        }
         if let Some(d) = &r.deviations {
             let _ = writeln!(s, "Departures from the thesis's setup: {d}");
         }

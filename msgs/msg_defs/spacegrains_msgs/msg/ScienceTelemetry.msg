@@ -18,7 +18,8 @@ uint8 REGIME_BOUNCING_AGGREGATE = 4
 std_msgs/Header header
 
 # Kolmogorov-Smirnov uniformity tests of the grain positions (PHYSICS.md
-# section 4.2), binned in k = 100 classes. Dimensionless; NaN when not computed.
+# section 4.2), binned in k = 313 classes (calibrated on set S, PHYSICS.md A9).
+# Dimensionless; NaN when not computed.
 # ks_statistic_z: T_z = D * sqrt(k/2), D the largest gap between the empirical
 # CDF of the grain z positions and the uniform CDF over the constraint-free zone
 # (between the pistons' innermost positions). T_z > ks_threshold: the z

@@ -96,6 +96,19 @@ pub fn pair_time(dr: Vector3<f64>, dv: Vector3<f64>, sigma: f64) -> Option<f64> 
     Some(c / (-b + disc.sqrt()))
 }
 
+/// `x.floor() as i64` without the libm call (`floor` is a function call on baseline x86-64,
+/// and this runs in every step of every wall search): the same value for every input,
+/// saturating like `as`, NaN → 0.
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Knot {
     g: Vector3<f64>,
@@ -186,8 +199,7 @@ impl GravityTrack {
             return (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         }
         let tt = GRAVITY_SAMPLE_S;
-        let kf = (t_s / tt).floor();
-        let idx = ((kf as i64 - self.k0).max(0) as usize).min(self.knots.len() - 2);
+        let idx = ((floor_i64(t_s / tt) - self.k0).max(0) as usize).min(self.knots.len() - 2);
         let (a, b) = (self.knots[idx], self.knots[idx + 1]);
         let tau = t_s - (self.k0 + idx as i64) as f64 * tt;
         let dg = (b.g - a.g) / tt;
@@ -201,6 +213,20 @@ impl GravityTrack {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_i64_is_floor_as_i64_for_every_kind_of_input() {
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e-300, -1e-300, 4.0e15 + 0.5];
+        xs.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 9.3e18, -9.3e18, -9.223372036854775808e18]);
+        let mut x = -1234.567_f64;
+        while x < 1234.0 {
+            xs.push(x);
+            x += 0.731;
+        }
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
 
     #[test]
     fn pair_time_matches_the_analytic_head_on_value() {

@@ -482,8 +482,9 @@ pub struct Renderer {
     depth: Vec<f32>,
     /// Motion-blur accumulator.
     accum: Vec<f32>,
-    /// Grains in drawing order: (depth of the nearest surface point, index), nearest first.
-    order: Vec<(f64, u32)>,
+    /// Grains in drawing order: (depth of the nearest surface point as a [`depth_key`], index),
+    /// nearest first.
+    order: Vec<(u64, u32)>,
 }
 
 impl Renderer {
@@ -547,9 +548,9 @@ impl Renderer {
         let proj = Projection::for_scene(&self.config, view, scene)?;
         let (w, h) = (proj.width_px as usize, proj.height_px as usize);
         self.intensity.clear();
-        self.intensity.resize(w * h, BACKGROUND_LEVEL as f32);
+        self.intensity.resize(w * h + LANES, BACKGROUND_LEVEL as f32);
         self.depth.clear();
-        self.depth.resize(w * h, f32::INFINITY);
+        self.depth.resize(w * h + LANES, f32::INFINITY);
 
         self.draw_walls(&proj, scene);
         // Nearest first (stable: equal depths keep index order), so that the grains behind
@@ -561,9 +562,10 @@ impl Renderer {
                 self.order = order;
                 return Err(CameraError::InvalidGrain { index });
             }
-            order.push((proj.depth_m(p) - r, index as u32));
+            order.push((depth_key(proj.depth_m(p) - r), index as u32));
         }
-        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // (key, index) pairs are distinct: the unstable sort gives the stable order of the keys.
+        order.sort_unstable();
         for &(_, index) in &order {
             let k = index as usize;
             self.draw_grain(&proj, &scene.positions[k], scene.radii[k]);
@@ -617,60 +619,61 @@ impl Renderer {
 
     /// One grain: the pixels whose centres fall inside its disc, shaded as a Lambertian sphere
     /// lit along the view, kept where its surface is nearer than what is already there. A grain
-    /// that covers no pixel centre lights its nearest pixel at full level.
+    /// that covers no pixel centre lights its nearest pixel at full level. The per-pixel rule is
+    /// [`GrainRaster`]'s; this applies it [`LANES`] pixels of a row at a time.
     #[inline]
     fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64) {
         let (w, h) = (proj.width_px as i64, proj.height_px as i64);
-        let (u, v) = proj.pixel_from_cell(p);
-        let (ru, rv) = (r * proj.fx_px_per_m, r * proj.fy_px_per_m);
-        let depth_c = proj.depth_m(p);
-        let (mut c0, mut c1) = (ceil_i64(u - ru), floor_i64(u + ru));
-        let (mut r0, mut r1) = (ceil_i64(v - rv), floor_i64(v + rv));
-        if c0 > c1 || r0 > r1 {
-            // Smaller than a pixel and between pixel centres: light the nearest pixel so the grain
-            // does not vanish.
-            (c0, c1, r0, r1) = (u.round() as i64, u.round() as i64, v.round() as i64, v.round() as i64);
-        }
-        let (c0, c1, r0, r1) = (c0.max(0), c1.min(w - 1), r0.max(0), r1.min(h - 1));
-        if c0 > c1 || r0 > r1 {
+        let g = GrainRaster::new(proj, p, r);
+        let Some((c0, c1, r0, r1)) = g.bounds(w, h) else {
+            return;
+        };
+        let w = w as usize;
+        if c0 == c1 && r0 == r1 {
+            let k = r0 as usize * w + c0 as usize;
+            let (depth, level) = g.single(c0, r0);
+            if let (Some(d), Some(i)) = (self.depth.get_mut(k), self.intensity.get_mut(k)) {
+                if depth < *d {
+                    *d = depth;
+                    *i = level;
+                }
+            }
             return;
         }
-        let inv_r2 = 1.0 / (r * r);
-        let (inv_fx, inv_fy) = (1.0 / proj.fx_px_per_m, 1.0 / proj.fy_px_per_m);
-        let w = w as usize;
-        // Depth of the grain's nearest point: a pixel already at or nearer than it cannot
-        // change (the surface depth depth_c − r cos θ is never below it, also after rounding).
-        let near = (depth_c - r) as f32;
-        let single = c0 == c1 && r0 == r1;
+        let dx_last = (c1 - g.col_mid) as f32;
         for row in r0..=r1 {
-            let dy = (row as f64 - v) * inv_fy;
-            let base = row as usize * w;
-            // The disc's chord on this row, widened by 10⁻⁶ px: the test on q below decides.
-            let (mut a, mut b) = (c0, c1);
-            if !single {
-                let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
-                a = a.max(ceil_i64(u - half_px));
-                b = b.min(floor_i64(u + half_px));
-            }
-            for col in a..=b {
-                if near >= self.depth[base + col as usize] {
-                    continue;
-                }
-                let dx = (col as f64 - u) * inv_fx;
-                let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
-                if q < 0.0 {
-                    if !single {
-                        continue;
+            let base_q = g.base_q(row);
+            let row_k = row as usize * w;
+            let mut col = c0;
+            while col <= c1 {
+                let k = row_k + col as usize;
+                // The buffers carry LANES pixels of padding, so that a chunk at the image's end
+                // stays inside them; lanes past c1 keep their values.
+                let (Some(depth), Some(level)) =
+                    (self.depth.get_mut(k..k + LANES), self.intensity.get_mut(k..k + LANES))
+                else {
+                    break;
+                };
+                let (Ok(depth), Ok(level)) =
+                    (<&mut [f32; LANES]>::try_from(depth), <&mut [f32; LANES]>::try_from(level))
+                else {
+                    break;
+                };
+                let dx_col = (col - g.col_mid) as f32;
+                if g.shade_chunk(depth, level, dx_col, dx_last, base_q) {
+                    // Pixel centres within rounding of the limb: the exact (f64) test decides.
+                    for (j, off) in LANE_OFFSET.iter().enumerate().take((c1 - col + 1) as usize) {
+                        let q = g.q(dx_col + off, base_q);
+                        if q.abs() <= g.eps && g.inside(col + j as i64, row) {
+                            let (d, l) = g.shade(q);
+                            if d < depth[j] {
+                                depth[j] = d;
+                                level[j] = l;
+                            }
+                        }
                     }
-                    q = 1.0;
                 }
-                let cos_theta = q.sqrt();
-                let depth = (depth_c - r * cos_theta) as f32;
-                let k = base + col as usize;
-                if depth < self.depth[k] {
-                    self.depth[k] = depth;
-                    self.intensity[k] = grain_level(cos_theta) as f32;
-                }
+                col += LANES as i64;
             }
         }
     }
@@ -690,10 +693,212 @@ impl Renderer {
     }
 }
 
+/// Pixels of a row shaded at once by [`Renderer::draw_grain`].
+const LANES: usize = 16;
+/// Column offsets of the lanes of a chunk.
+const LANE_OFFSET: [f32; LANES] =
+    [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0];
+
+/// All ones where `b`, else zero: a lane mask for bitwise selects (which vectorise).
+#[inline(always)]
+fn lane_mask(b: bool) -> u32 {
+    0u32.wrapping_sub(u32::from(b))
+}
+
+/// `if mask { a } else { b }` for a [`lane_mask`].
+#[inline(always)]
+fn select(mask: u32, a: f32, b: f32) -> f32 {
+    f32::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
+}
+
+/// One grain's disc in image coordinates, and the per-pixel rule that draws it.
+///
+/// The rule (the reference renderer of the tests applies it pixel by pixel over the bounding
+/// box, the fast path a chunk of a row at a time):
+/// - the bounding box is the pixels with centres in `[u − r_u, u + r_u] × [v − r_v, v + r_v]`
+///   (`r_u`, `r_v` the radius in px), clipped to the image; a grain whose box holds a single
+///   pixel is drawn by [`GrainRaster::single`] (f64, the rule of a sub-pixel grain);
+/// - a pixel belongs to the disc when `1 − (dx² + dy²)/r² ≥ 0` in f64 (`dx`, `dy` its centre's
+///   offsets from the grain's centre in m) ([`GrainRaster::inside`]);
+/// - its shading uses `q = (1 − dy²/r²) − dx²/r_u²` in f32 ([`GrainRaster::base_q`],
+///   [`GrainRaster::q`]: `dx = (col − col_mid) − u_frac` in px), `cos θ = √max(q, 0)`, the
+///   surface depth `depth_c − r·cos θ` and the level `GRAIN_PEAK_LEVEL · (a + (1 − a)·cos θ)`,
+///   all in f32 ([`GrainRaster::shade`]).
+///
+/// The f32 `q` is within [`GrainRaster::eps`] of the f64 one, so the fast path decides the
+/// membership from `q` alone except within `eps` of the limb, where it asks
+/// [`GrainRaster::inside`].
+#[derive(Clone, Copy, Debug)]
+struct GrainRaster {
+    /// Centre, image coordinates (px).
+    u: f64,
+    /// Centre, image coordinates (px).
+    v: f64,
+    /// Radius in px, horizontally.
+    ru: f64,
+    /// Radius in px, vertically.
+    rv: f64,
+    /// Radius (m).
+    r_m: f64,
+    /// Depth of the centre (m).
+    depth_c_m: f64,
+    /// Horizontal scale (px per m).
+    fx: f64,
+    /// Vertical scale (px per m).
+    fy: f64,
+    /// The column nearest the centre.
+    col_mid: i64,
+    /// `u − col_mid` (px), in [−½, ½].
+    u_frac: f32,
+    /// 1 / r_u² (1/px²).
+    inv_ru2: f32,
+    /// Bound on |q(f32) − q(f64)| over the bounding box, with a wide margin.
+    eps: f32,
+    /// Depth of the centre (m).
+    depth_c: f32,
+    /// Radius (m).
+    r: f32,
+}
+
+impl GrainRaster {
+    #[inline(always)]
+    fn new(proj: &Projection, p: &Vector3<f64>, r: f64) -> Self {
+        let (u, v) = proj.pixel_from_cell(p);
+        let ru = r * proj.fx_px_per_m;
+        let col_mid = u.round() as i64;
+        let depth_c_m = proj.depth_m(p);
+        GrainRaster {
+            u,
+            v,
+            ru,
+            rv: r * proj.fy_px_per_m,
+            r_m: r,
+            depth_c_m,
+            fx: proj.fx_px_per_m,
+            fy: proj.fy_px_per_m,
+            col_mid,
+            u_frac: (u - col_mid as f64) as f32,
+            inv_ru2: (1.0 / (ru * ru)) as f32,
+            // In the box |dx| ≤ r_u and 0 ≤ 1 − dy²/r² ≤ 1: a few f32 roundings of numbers ≤ 1
+            // (≲ 3·10⁻⁷) plus u_frac's rounding (≤ 3·10⁻⁸ px) scaled by 2/r_u.
+            eps: (1e-5 + 1e-6 / ru) as f32,
+            depth_c: depth_c_m as f32,
+            r: r as f32,
+        }
+    }
+
+    /// The bounding box `(c0, c1, r0, r1)` clipped to a `w × h` image (see the type's rule);
+    /// `None` if it lies outside.
+    #[inline(always)]
+    fn bounds(&self, w: i64, h: i64) -> Option<(i64, i64, i64, i64)> {
+        let (mut c0, mut c1) = (ceil_i64(self.u - self.ru), floor_i64(self.u + self.ru));
+        let (mut r0, mut r1) = (ceil_i64(self.v - self.rv), floor_i64(self.v + self.rv));
+        if c0 > c1 || r0 > r1 {
+            // Smaller than a pixel and between pixel centres: the nearest pixel, so that the
+            // grain does not vanish.
+            let (col, row) = (self.u.round() as i64, self.v.round() as i64);
+            (c0, c1, r0, r1) = (col, col, row, row);
+        }
+        let (c0, c1, r0, r1) = (c0.max(0), c1.min(w - 1), r0.max(0), r1.min(h - 1));
+        (c0 <= c1 && r0 <= r1).then_some((c0, c1, r0, r1))
+    }
+
+    /// Whether the centre of pixel `(col, row)` lies in the disc (f64).
+    #[inline]
+    fn inside(&self, col: i64, row: i64) -> bool {
+        let dx = (col as f64 - self.u) / self.fx;
+        let dy = (row as f64 - self.v) / self.fy;
+        1.0 - (dx * dx + dy * dy) / (self.r_m * self.r_m) >= 0.0
+    }
+
+    /// `1 − dy²/r²` of row `row` (f32).
+    #[inline(always)]
+    fn base_q(&self, row: i64) -> f32 {
+        let dy = (row as f64 - self.v) / self.fy;
+        (1.0 - dy * dy / (self.r_m * self.r_m)) as f32
+    }
+
+    /// `q` (f32) of the pixel `dx_col = col − col_mid` columns right of the centre column on a
+    /// row of [`GrainRaster::base_q`] `base_q`.
+    #[inline(always)]
+    fn q(&self, dx_col: f32, base_q: f32) -> f32 {
+        let dx = dx_col - self.u_frac;
+        base_q - dx * dx * self.inv_ru2
+    }
+
+    /// Surface depth (m) and level (reference exposure) of a disc pixel of [`GrainRaster::q`] `q`.
+    #[inline(always)]
+    fn shade(&self, q: f32) -> (f32, f32) {
+        let cos_theta = if q > 0.0 { q } else { 0.0 }.sqrt();
+        (self.depth_c - self.r * cos_theta, GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta)
+    }
+
+    /// The rule on the [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row,
+    /// those up to `dx_last` that are surely in the disc (`q > eps`) kept where nearer than
+    /// `depth`; the other lanes keep their values. Returns whether a lane up to `dx_last` is
+    /// within `eps` of the limb (left for the caller to decide with [`GrainRaster::inside`]).
+    /// No branches, bitwise selects: this is what the compiler vectorises.
+    #[inline(always)]
+    fn shade_chunk(
+        &self,
+        depth: &mut [f32; LANES],
+        level: &mut [f32; LANES],
+        dx_col: f32,
+        dx_last: f32,
+        base_q: f32,
+    ) -> bool {
+        let mut q = [0.0f32; LANES];
+        let mut in_row = [0u32; LANES];
+        for j in 0..LANES {
+            let dxc = dx_col + LANE_OFFSET[j];
+            q[j] = self.q(dxc, base_q);
+            in_row[j] = lane_mask(dxc <= dx_last);
+        }
+        let mut unsure = 0u32;
+        for j in 0..LANES {
+            let qj = q[j];
+            let cos_theta = f32::from_bits(qj.to_bits() & lane_mask(qj > 0.0)).sqrt();
+            let d = self.depth_c - self.r * cos_theta;
+            let l = GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta;
+            let take = in_row[j] & lane_mask(qj > self.eps) & lane_mask(d < depth[j]);
+            depth[j] = select(take, d, depth[j]);
+            level[j] = select(take, l, level[j]);
+            unsure |= in_row[j] & lane_mask(qj.abs() <= self.eps);
+        }
+        unsure != 0
+    }
+
+    /// Depth and level of the single pixel `(col, row)` of a grain whose box holds no other
+    /// (f64, as [`grain_level`]): inside the disc it is shaded, else it gets the peak level.
+    fn single(&self, col: i64, row: i64) -> (f32, f32) {
+        let dx = (col as f64 - self.u) / self.fx;
+        let dy = (row as f64 - self.v) / self.fy;
+        let mut q = 1.0 - (dx * dx + dy * dy) / (self.r_m * self.r_m);
+        if q < 0.0 {
+            q = 1.0;
+        }
+        let cos_theta = q.sqrt();
+        ((self.depth_c_m - self.r_m * cos_theta) as f32, grain_level(cos_theta) as f32)
+    }
+
+    /// The rule on one pixel of the box (not a single-pixel box): `Some((depth, level))` if it
+    /// is in the disc.
+    #[cfg(test)]
+    fn pixel(&self, col: i64, row: i64) -> Option<(f32, f32)> {
+        self.inside(col, row).then(|| self.shade(self.q((col - self.col_mid) as f32, self.base_q(row))))
+    }
+}
+
+/// [`grain_level`] as `GRAIN_LEVEL_0 + GRAIN_LEVEL_1 · cos θ` (f32).
+const GRAIN_LEVEL_0: f32 = (GRAIN_PEAK_LEVEL * GRAIN_AMBIENT_FRACTION) as f32;
+/// See [`GRAIN_LEVEL_0`].
+const GRAIN_LEVEL_1: f32 = (GRAIN_PEAK_LEVEL * (1.0 - GRAIN_AMBIENT_FRACTION)) as f32;
+
 /// Scales reference-exposure levels by `gain`, rounds and saturates them to mono8.
 fn quantise(levels: &[f32], proj: &Projection, gain: f64) -> Frame {
     let gain = gain as f32;
-    let data = levels.iter().map(|&i| mono8(i * gain)).collect();
+    let n = proj.width_px as usize * proj.height_px as usize;
+    let data = levels.iter().take(n).map(|&i| mono8(i * gain)).collect();
     Frame { width: proj.width_px, height: proj.height_px, data }
 }
 
@@ -719,13 +924,32 @@ fn ceil_i64(x: f64) -> i64 {
     }
 }
 
-/// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) without the libm
-/// call: clamped first, truncated, and the exact fraction compared with ½.
+/// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) in f32 arithmetic
+/// only, so that [`quantise`] vectorises: clamped, floored with the 2²³ trick (`(c + 2²³) − 2²³`
+/// is `c` rounded to an integer, exactly, for 0 ≤ c ≤ 255), the exact fraction compared with ½,
+/// and the integer read from the low mantissa bits of `level + 2²³`. Checked against the
+/// definition on every f32 in [−400, 400], NaN and ±∞.
 #[inline(always)]
 fn mono8(x: f32) -> u8 {
-    let c = x.clamp(0.0, 255.0);
-    let k = c as u8;
-    k + u8::from(c - f32::from(k) >= 0.5)
+    const TWO_23: f32 = 8_388_608.0;
+    let c = if x > 0.0 { x } else { 0.0 };
+    let c = if c < 255.0 { c } else { 255.0 };
+    let nearest = (c + TWO_23) - TWO_23;
+    let floor = if nearest > c { nearest - 1.0 } else { nearest };
+    let rounded = if c - floor >= 0.5 { floor + 1.0 } else { floor };
+    (rounded + TWO_23).to_bits() as u8
+}
+
+/// An f64 as a u64 of the same order ([`f64::total_cmp`]'s): the sign bit flipped for
+/// positive values, every bit for negative ones.
+#[inline(always)]
+fn depth_key(x: f64) -> u64 {
+    let bits = x.to_bits();
+    if bits >> 63 == 0 {
+        bits | 1 << 63
+    } else {
+        !bits
+    }
 }
 
 /// Grey level (reference exposure) of a grain surface whose normal makes angle θ with the view:
@@ -1030,7 +1254,8 @@ mod tests {
     }
 
     /// The straightforward renderer: every grain in index order over its whole bounding box,
-    /// shaded, depth-tested, then `round().clamp()` to mono8.
+    /// each pixel by [`GrainRaster`]'s rule (f64 disc membership, f32 shading), depth-tested,
+    /// then `round().clamp()` to mono8.
     fn reference_frame(r: &mut Renderer, view: CameraView, s: &Scene<'_>) -> Result<Vec<u8>, CameraError> {
         let proj = Projection::for_scene(&r.config, view, s)?;
         let (w, h) = (proj.width_px as usize, proj.height_px as usize);
@@ -1038,32 +1263,20 @@ mod tests {
         r.depth = vec![f32::INFINITY; w * h];
         r.draw_walls(&proj, s);
         for (p, &rad) in s.positions.iter().zip(s.radii) {
-            let (u, v) = proj.pixel_from_cell(p);
-            let (ru, rv) = (rad * proj.fx_px_per_m, rad * proj.fy_px_per_m);
-            let depth_c = proj.depth_m(p);
-            let (mut c0, mut c1) = ((u - ru).ceil() as i64, (u + ru).floor() as i64);
-            let (mut r0, mut r1) = ((v - rv).ceil() as i64, (v + rv).floor() as i64);
-            if c0 > c1 || r0 > r1 {
-                (c0, c1, r0, r1) = (u.round() as i64, u.round() as i64, v.round() as i64, v.round() as i64);
-            }
-            let single = c0 == c1 && r0 == r1;
-            for row in r0.max(0)..=r1.min(h as i64 - 1) {
-                for col in c0.max(0)..=c1.min(w as i64 - 1) {
-                    let dx = (col as f64 - u) / proj.fx_px_per_m;
-                    let dy = (row as f64 - v) / proj.fy_px_per_m;
-                    let mut q = 1.0 - (dx * dx + dy * dy) / (rad * rad);
-                    if q < 0.0 {
-                        if !single {
-                            continue;
-                        }
-                        q = 1.0;
-                    }
-                    let cos_theta = q.sqrt();
-                    let depth = (depth_c - rad * cos_theta) as f32;
+            let g = GrainRaster::new(&proj, p, rad);
+            let Some((c0, c1, r0, r1)) = g.bounds(w as i64, h as i64) else {
+                continue;
+            };
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    let shaded =
+                        if c0 == c1 && r0 == r1 { Some(g.single(col, row)) } else { g.pixel(col, row) };
                     let k = row as usize * w + col as usize;
-                    if depth < r.depth[k] {
-                        r.depth[k] = depth;
-                        r.intensity[k] = grain_level(cos_theta) as f32;
+                    if let Some((depth, level)) = shaded {
+                        if depth < r.depth[k] {
+                            r.depth[k] = depth;
+                            r.intensity[k] = level;
+                        }
                     }
                 }
             }
@@ -1073,7 +1286,8 @@ mod tests {
         Ok(r.intensity.iter().map(|&i| (i * gain).round().clamp(0.0, 255.0) as u8).collect())
     }
 
-    /// The fast path (nearest first, depth pre-test, chord spans, integer rounding) gives the
+    /// The fast path (nearest first, chunks of LANES pixels, the exact test near the limb,
+    /// integer rounding) gives the
     /// reference renderer's image: 3000 overlapping grains of mixed radii, both views, a
     /// bright exposure that saturates, sub-pixel grains included.
     #[test]

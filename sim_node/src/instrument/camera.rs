@@ -519,7 +519,7 @@ impl Renderer {
     /// Renders `scene` as seen by `view`.
     pub fn render(&mut self, view: CameraView, scene: &Scene<'_>) -> Result<Frame, CameraError> {
         let proj = self.rasterise(view, scene)?;
-        Ok(quantise(&self.intensity, &proj, self.config.exposure_gain()))
+        Ok(quantise(&self.intensity, &proj, self.config.exposure_gain(), self.avx2))
     }
 
     /// Renders an exposure with motion blur: the mean of `snapshots` (states at equally spaced
@@ -550,7 +550,7 @@ impl Renderer {
             }
         }
         let gain = self.config.exposure_gain() / snapshots.len() as f64;
-        Ok(quantise(&self.accum, &proj, gain))
+        Ok(quantise(&self.accum, &proj, gain, self.avx2))
     }
 
     /// Fills `intensity` (reference-exposure grey levels) for one instant.
@@ -793,6 +793,8 @@ struct GrainRaster {
     u_frac: f32,
     /// 1 / r_u² (1/px²).
     inv_ru2: f32,
+    /// 1 / r_v² (1/px²).
+    inv_rv2: f64,
     /// Bound on |q(f32) − q(f64)| over the bounding box, with a wide margin.
     eps: f32,
     /// Depth of the centre (m).
@@ -808,11 +810,12 @@ impl GrainRaster {
         let ru = r * proj.fx_px_per_m;
         let col_mid = floor_i64(u + 0.5);
         let depth_c_m = proj.depth_m(p);
+        let rv = r * proj.fy_px_per_m;
         GrainRaster {
             u,
             v,
             ru,
-            rv: r * proj.fy_px_per_m,
+            rv,
             r_m: r,
             depth_c_m,
             fx: proj.fx_px_per_m,
@@ -820,6 +823,7 @@ impl GrainRaster {
             col_mid,
             u_frac: (u - col_mid as f64) as f32,
             inv_ru2: (1.0 / (ru * ru)) as f32,
+            inv_rv2: 1.0 / (rv * rv),
             // In the box |dx| ≤ r_u and 0 ≤ 1 − dy²/r² ≤ 1: a few f32 roundings of numbers ≤ 1
             // (≲ 3·10⁻⁷) plus u_frac's rounding (≤ 3·10⁻⁸ px) scaled by 2/r_u.
             eps: (1e-5 + 1e-6 / ru) as f32,
@@ -852,11 +856,11 @@ impl GrainRaster {
         1.0 - (dx * dx + dy * dy) / (self.r_m * self.r_m) >= 0.0
     }
 
-    /// `1 − dy²/r²` of row `row` (f32).
+    /// `1 − dy²/r²` of row `row`, as `1 − dy_px²/r_v²` (f64, rounded to f32).
     #[inline(always)]
     fn base_q(&self, row: i64) -> f32 {
-        let dy = (row as f64 - self.v) / self.fy;
-        (1.0 - dy * dy / (self.r_m * self.r_m)) as f32
+        let dy_px = row as f64 - self.v;
+        (1.0 - dy_px * dy_px * self.inv_rv2) as f32
     }
 
     /// `q` (f32) of the pixel `dx_col = col − col_mid` columns right of the centre column on a
@@ -936,11 +940,41 @@ const GRAIN_LEVEL_0: f32 = (GRAIN_PEAK_LEVEL * GRAIN_AMBIENT_FRACTION) as f32;
 const GRAIN_LEVEL_1: f32 = (GRAIN_PEAK_LEVEL * (1.0 - GRAIN_AMBIENT_FRACTION)) as f32;
 
 /// Scales reference-exposure levels by `gain`, rounds and saturates them to mono8.
-fn quantise(levels: &[f32], proj: &Projection, gain: f64) -> Frame {
+/// `avx2`: the CPU has AVX2 (the same arithmetic, twice the lanes).
+fn quantise(levels: &[f32], proj: &Projection, gain: f64, avx2: bool) -> Frame {
     let gain = gain as f32;
     let n = proj.width_px as usize * proj.height_px as usize;
-    let data = levels.iter().take(n).map(|&i| mono8(i * gain)).collect();
-    Frame { width: proj.width_px, height: proj.height_px, data }
+    // The buffers carry padding past the image (see `Renderer::draw_grain`).
+    let levels = levels.get(..n).unwrap_or(levels);
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller found AVX2 on this CPU, the only requirement of `mono8_all_avx2`.
+        let data = unsafe { mono8_all_avx2(levels, gain) };
+        return Frame { width: proj.width_px, height: proj.height_px, data };
+    }
+    let _ = avx2;
+    Frame { width: proj.width_px, height: proj.height_px, data: mono8_all(levels, gain) }
+}
+
+/// [`mono8`] of every level times `gain`.
+#[inline(always)]
+fn mono8_all(levels: &[f32], gain: f32) -> Vec<u8> {
+    let mut data = vec![0u8; levels.len()];
+    // A plain loop (not `collect`, a call of its own): inlined, so the AVX2 build covers it.
+    for (d, &i) in data.iter_mut().zip(levels) {
+        *d = mono8(i * gain);
+    }
+    data
+}
+
+/// [`mono8_all`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn mono8_all_avx2(levels: &[f32], gain: f32) -> Vec<u8> {
+    mono8_all(levels, gain)
 }
 
 /// `x.floor() as i64` without the libm call (exact for |x| < 2⁶³; NaN → 0).

@@ -487,9 +487,12 @@ pub struct Renderer {
     depth: Vec<f32>,
     /// Motion-blur accumulator.
     accum: Vec<f32>,
-    /// Grains in drawing order, nearest first: `depth_key(depth of the nearest surface point)
-    /// << 32 | index` ([`depth_key`]).
-    order: Vec<u128>,
+    /// Per grain, the depth of its nearest surface point as a [`depth_key`]: it decides exact
+    /// depth ties ([`wins_tie`]).
+    keys: Vec<u64>,
+    /// Index of the grain shown at each pixel. Read only where a grain of this frame has
+    /// written the pixel's depth, so never cleared.
+    owner: Vec<u32>,
     /// Whether grains are drawn by the AVX2 build of the same code (detected at run time).
     avx2: bool,
 }
@@ -503,7 +506,8 @@ impl Renderer {
             intensity: Vec::new(),
             depth: Vec::new(),
             accum: Vec::new(),
-            order: Vec::new(),
+            keys: Vec::new(),
+            owner: Vec::new(),
             #[cfg(target_arch = "x86_64")]
             avx2: std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(not(target_arch = "x86_64"))]
@@ -563,32 +567,29 @@ impl Renderer {
         self.depth.clear();
         self.depth.resize(w * h + LANES, f32::INFINITY);
 
+        self.owner.resize(w * h + LANES, u32::MAX);
+
         self.draw_walls(&proj, scene);
-        // Nearest first (stable: equal depths keep index order), so that the grains behind
-        // are rejected by the depth test before any shading.
-        let mut order = std::mem::take(&mut self.order);
-        order.clear();
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
         for (index, (p, &r)) in scene.positions.iter().zip(scene.radii).enumerate() {
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite() && r.is_finite() && r > 0.0) {
-                self.order = order;
+                self.keys = keys;
                 return Err(CameraError::InvalidGrain { index });
             }
-            order.push(u128::from(depth_key(proj.depth_m(p) - r)) << 32 | index as u128);
+            keys.push(depth_key(proj.depth_m(p) - r));
         }
-        // The (key, index) pairs are distinct: the unstable sort gives the stable order of the
-        // keys (equal depths in index order).
-        order.sort_unstable();
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: the CPU has AVX2 (`Renderer::new` detected it), the only requirement of
             // `draw_grains_avx2`.
-            unsafe { self.draw_grains_avx2(&proj, scene, &order) };
-            self.order = order;
+            unsafe { self.draw_grains_avx2(&proj, scene, &keys) };
+            self.keys = keys;
             self.draw_pistons(&proj, scene);
             return Ok(proj);
         }
-        self.draw_grains(&proj, scene, &order);
-        self.order = order;
+        self.draw_grains(&proj, scene, &keys);
+        self.keys = keys;
         self.draw_pistons(&proj, scene);
         Ok(proj)
     }
@@ -635,14 +636,12 @@ impl Renderer {
         }
     }
 
-    /// [`Renderer::draw_grain`] for every grain, in `order`.
+    /// [`Renderer::draw_grain`] for every grain, in index order (the image does not depend on
+    /// the order: [`wins_tie`] decides exact depth ties).
     #[inline(always)]
-    fn draw_grains(&mut self, proj: &Projection, scene: &Scene<'_>, order: &[u128]) {
-        for &entry in order {
-            let k = (entry as u32) as usize;
-            if let (Some(p), Some(&r)) = (scene.positions.get(k), scene.radii.get(k)) {
-                self.draw_grain(proj, p, r);
-            }
+    fn draw_grains(&mut self, proj: &Projection, scene: &Scene<'_>, keys: &[u64]) {
+        for (index, (p, &r)) in scene.positions.iter().zip(scene.radii).enumerate() {
+            self.draw_grain(proj, p, r, index as u32, keys);
         }
     }
 
@@ -654,8 +653,8 @@ impl Renderer {
     /// The CPU must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn draw_grains_avx2(&mut self, proj: &Projection, scene: &Scene<'_>, order: &[u128]) {
-        self.draw_grains(proj, scene, order);
+    unsafe fn draw_grains_avx2(&mut self, proj: &Projection, scene: &Scene<'_>, keys: &[u64]) {
+        self.draw_grains(proj, scene, keys);
     }
 
     /// One grain: the pixels whose centres fall inside its disc, shaded as a Lambertian sphere
@@ -663,7 +662,7 @@ impl Renderer {
     /// that covers no pixel centre lights its nearest pixel at full level. The per-pixel rule is
     /// [`GrainRaster`]'s; this applies it [`LANES`] pixels of a row at a time.
     #[inline(always)]
-    fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64) {
+    fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64, index: u32, keys: &[u64]) {
         let (w, h) = (proj.width_px as i64, proj.height_px as i64);
         let g = GrainRaster::new(proj, p, r);
         let Some((c0, c1, r0, r1)) = g.bounds(w, h) else {
@@ -673,10 +672,11 @@ impl Renderer {
         if c0 == c1 && r0 == r1 {
             let k = r0 as usize * w + c0 as usize;
             let (depth, level) = g.single(c0, r0);
-            if let (Some(d), Some(i)) = (self.depth.get_mut(k), self.intensity.get_mut(k)) {
-                if depth < *d {
-                    *d = depth;
-                    *i = level;
+            if let (Some(d), Some(i), Some(o)) =
+                (self.depth.get_mut(k), self.intensity.get_mut(k), self.owner.get_mut(k))
+            {
+                if depth < *d || (depth == *d && wins_tie(keys, index, *o)) {
+                    (*d, *i, *o) = (depth, level, index);
                 }
             }
             return;
@@ -690,27 +690,34 @@ impl Renderer {
                 let k = row_k + col as usize;
                 // The buffers carry LANES pixels of padding, so that a chunk at the image's end
                 // stays inside them; lanes past c1 keep their values.
-                let (Some(depth), Some(level)) =
-                    (self.depth.get_mut(k..k + LANES), self.intensity.get_mut(k..k + LANES))
-                else {
+                let (Some(depth), Some(level), Some(owner)) = (
+                    self.depth.get_mut(k..k + LANES),
+                    self.intensity.get_mut(k..k + LANES),
+                    self.owner.get_mut(k..k + LANES),
+                ) else {
                     break;
                 };
-                let (Ok(depth), Ok(level)) =
-                    (<&mut [f32; LANES]>::try_from(depth), <&mut [f32; LANES]>::try_from(level))
-                else {
+                let (Ok(depth), Ok(level), Ok(owner)) = (
+                    <&mut [f32; LANES]>::try_from(depth),
+                    <&mut [f32; LANES]>::try_from(level),
+                    <&mut [u32; LANES]>::try_from(owner),
+                ) else {
                     break;
                 };
                 let dx_col = (col - g.col_mid) as f32;
-                if g.shade_chunk(depth, level, dx_col, dx_last, base_q) {
-                    // Pixel centres within rounding of the limb: the exact (f64) test decides.
+                if g.shade_chunk(depth, level, owner, index, dx_col, dx_last, base_q) {
+                    // Rare: a pixel centre within rounding of the limb (the exact f64 test
+                    // decides) or an exact depth tie. The whole rule, lane by lane (it leaves the
+                    // lanes shade_chunk has drawn as they are).
                     for (j, off) in LANE_OFFSET.iter().enumerate().take((c1 - col + 1) as usize) {
                         let q = g.q(dx_col + off, base_q);
-                        if q.abs() <= g.eps && g.inside(col + j as i64, row) {
-                            let (d, l) = g.shade(q);
-                            if d < depth[j] {
-                                depth[j] = d;
-                                level[j] = l;
-                            }
+                        let inside = if q.abs() <= g.eps { g.inside(col + j as i64, row) } else { q > 0.0 };
+                        if !inside {
+                            continue;
+                        }
+                        let (d, l) = g.shade(q);
+                        if d < depth[j] || (d == depth[j] && wins_tie(keys, index, owner[j])) {
+                            (depth[j], level[j], owner[j]) = (d, l, index);
                         }
                     }
                 }
@@ -878,16 +885,20 @@ impl GrainRaster {
         (self.depth_c - self.r * cos_theta, GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta)
     }
 
-    /// The rule on the [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row,
-    /// those up to `dx_last` that are surely in the disc (`q > eps`) kept where nearer than
-    /// `depth`; the other lanes keep their values. Returns whether a lane up to `dx_last` is
-    /// within `eps` of the limb (left for the caller to decide with [`GrainRaster::inside`]).
+    /// The rule on the [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row:
+    /// those up to `dx_last` that are surely in the disc (`q > eps`) and nearer than `depth` are
+    /// drawn (depth, level, owner `index`); the other lanes keep their values. Returns whether a
+    /// lane up to `dx_last` is within `eps` of the limb or surely in the disc at exactly the
+    /// depth already there (left for the caller: [`GrainRaster::inside`], [`wins_tie`]).
     /// No branches, bitwise selects: this is what the compiler vectorises.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn shade_chunk(
         &self,
         depth: &mut [f32; LANES],
         level: &mut [f32; LANES],
+        owner: &mut [u32; LANES],
+        index: u32,
         dx_col: f32,
         dx_last: f32,
         base_q: f32,
@@ -899,18 +910,20 @@ impl GrainRaster {
             q[j] = self.q(dxc, base_q);
             in_row[j] = lane_mask(dxc <= dx_last);
         }
-        let mut unsure = 0u32;
+        let mut rare = 0u32;
         for j in 0..LANES {
             let qj = q[j];
             let cos_theta = f32::from_bits(qj.to_bits() & lane_mask(qj > 0.0)).sqrt();
             let d = self.depth_c - self.r * cos_theta;
             let l = GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta;
-            let take = in_row[j] & lane_mask(qj > self.eps) & lane_mask(d < depth[j]);
+            let sure = in_row[j] & lane_mask(qj > self.eps);
+            let take = sure & lane_mask(d < depth[j]);
+            rare |= (in_row[j] & lane_mask(qj.abs() <= self.eps)) | (sure & lane_mask(d == depth[j]));
             depth[j] = select(take, d, depth[j]);
             level[j] = select(take, l, level[j]);
-            unsure |= in_row[j] & lane_mask(qj.abs() <= self.eps);
+            owner[j] = (index & take) | (owner[j] & !take);
         }
-        unsure != 0
+        rare != 0
     }
 
     /// Depth and level of the single pixel `(col, row)` of a grain whose box holds no other
@@ -1013,6 +1026,18 @@ fn mono8(x: f32) -> u8 {
     let floor = if nearest > c { nearest - 1.0 } else { nearest };
     let rounded = if c - floor >= 0.5 { floor + 1.0 } else { floor };
     (rounded + TWO_23).to_bits() as u8
+}
+
+/// Whether grain `index` takes a pixel that grain `owner` shows at exactly the same depth: the
+/// grain with the nearer [`depth_key`] (its nearest surface point), then the lower index, is
+/// seen. This is the order of a stable nearest-first sort, so the image is what drawing in that
+/// order with a strict depth test gives, whatever the order the grains are drawn in.
+#[inline]
+fn wins_tie(keys: &[u64], index: u32, owner: u32) -> bool {
+    match (keys.get(index as usize), keys.get(owner as usize)) {
+        (Some(k_index), Some(k_owner)) => (k_index, index) < (k_owner, owner),
+        _ => false,
+    }
 }
 
 /// An f64 as a u64 of the same order ([`f64::total_cmp`]'s): the sign bit flipped for
@@ -1329,15 +1354,17 @@ mod tests {
     }
 
     /// The straightforward renderer: every grain in index order over its whole bounding box,
-    /// each pixel by [`GrainRaster`]'s rule (f64 disc membership, f32 shading), depth-tested,
-    /// then `round().clamp()` to mono8.
+    /// each pixel by [`GrainRaster`]'s rule (f64 disc membership, f32 shading), depth-tested
+    /// (an exact tie to the nearer key, then the lower index), then `round().clamp()` to mono8.
     fn reference_frame(r: &mut Renderer, view: CameraView, s: &Scene<'_>) -> Result<Vec<u8>, CameraError> {
         let proj = Projection::for_scene(&r.config, view, s)?;
         let (w, h) = (proj.width_px as usize, proj.height_px as usize);
         r.intensity = vec![BACKGROUND_LEVEL as f32; w * h];
         r.depth = vec![f32::INFINITY; w * h];
+        let mut owner: Vec<Option<(u64, usize)>> = vec![None; w * h];
         r.draw_walls(&proj, s);
-        for (p, &rad) in s.positions.iter().zip(s.radii) {
+        for (index, (p, &rad)) in s.positions.iter().zip(s.radii).enumerate() {
+            let key = (depth_key(proj.depth_m(p) - rad), index);
             let g = GrainRaster::new(&proj, p, rad);
             let Some((c0, c1, r0, r1)) = g.bounds(w as i64, h as i64) else {
                 continue;
@@ -1348,9 +1375,11 @@ mod tests {
                         if c0 == c1 && r0 == r1 { Some(g.single(col, row)) } else { g.pixel(col, row) };
                     let k = row as usize * w + col as usize;
                     if let Some((depth, level)) = shaded {
-                        if depth < r.depth[k] {
+                        let tie_won = owner[k].is_some_and(|o| key < o);
+                        if depth < r.depth[k] || (depth == r.depth[k] && tie_won) {
                             r.depth[k] = depth;
                             r.intensity[k] = level;
+                            owner[k] = Some(key);
                         }
                     }
                 }
@@ -1380,6 +1409,47 @@ mod tests {
         baseline.avx2 = false;
         for view in CameraView::ALL {
             assert_eq!(simd.render(view, &s)?, baseline.render(view, &s)?, "{view:?}");
+        }
+        Ok(())
+    }
+
+    /// An exact depth tie at a pixel goes to the grain with the nearer nearest point (the order
+    /// of the old nearest-first stable sort), not to the grain drawn first: grain 1 (nearer
+    /// key) seen off-centre ties with grain 0 seen at its centre, and grain 1 shows.
+    #[test]
+    fn exact_depth_tie_goes_to_the_nearer_key() -> Result<(), CameraError> {
+        let cfg = CameraConfig::default();
+        let proj = Projection::for_scene(&cfg, CameraView::A, &scene(&[], &[], &[]))?;
+        let cell = |col: f64, row: f64, x: f64| {
+            Vector3::new(
+                x,
+                -(col - proj.cx_px) / proj.fx_px_per_m,
+                proj.z_mid_m - (row - proj.cy_px) / proj.fy_px_per_m,
+            )
+        };
+        let (col, row) = (103i64, 200i64);
+        // Grain 1: centred 3 px left of the pixel, so cos θ ≈ 0.7 there.
+        let a = cell(100.0, 200.0, -5e-3);
+        let ga = GrainRaster::new(&proj, &a, R);
+        let (depth_a, level_a) = ga.pixel(col, row).ok_or(CameraError::NoSnapshot)?;
+        // Grain 0: centred on the pixel, moved along the view until its depth there is the same f32.
+        let r_b = 0.3e-3;
+        let x0 = f64::from(depth_a) - proj.half_depth_m + r_b;
+        let b = (-3000..3000)
+            .map(|k| cell(col as f64, row as f64, x0 + k as f64 * 1e-11))
+            .find(|b| GrainRaster::new(&proj, b, r_b).pixel(col, row).is_some_and(|(d, _)| d == depth_a))
+            .ok_or(CameraError::NoSnapshot)?;
+        let (_, level_b) = GrainRaster::new(&proj, &b, r_b).pixel(col, row).ok_or(CameraError::NoSnapshot)?;
+        assert!(depth_key(proj.depth_m(&a) - R) < depth_key(proj.depth_m(&b) - r_b));
+        assert!(level_b > level_a + 20.0, "{level_b} vs {level_a}");
+        let (pos, radii) = ([b, a], [r_b, R]);
+        let s = scene(&pos, &radii, &[]);
+        let mut baseline = Renderer::new(cfg)?;
+        baseline.avx2 = false;
+        for mut renderer in [Renderer::new(cfg)?, baseline] {
+            let f = renderer.render(CameraView::A, &s)?;
+            assert_eq!(f.pixel(col as u32, row as u32), Some(mono8(level_a)));
+            assert_eq!(f.data, reference_frame(&mut Renderer::new(cfg)?, CameraView::A, &s)?);
         }
         Ok(())
     }
@@ -1421,7 +1491,7 @@ mod tests {
         Ok(())
     }
 
-    /// The fast path (nearest first, chunks of LANES pixels, the exact test near the limb,
+    /// The fast path (chunks of LANES pixels, the exact test near the limb, ties by key,
     /// integer rounding) gives the
     /// reference renderer's image: 3000 overlapping grains of mixed radii, both views, a
     /// bright exposure that saturates, sub-pixel grains included.

@@ -681,6 +681,27 @@ impl Renderer {
             }
             return;
         }
+        // Narrow grains (the 8–9 px wide R = 0.5 mm ones at the default scale) in chunks of 8
+        // where they fit, the others of 16.
+        if c1 - c0 < 8 {
+            self.draw_rows::<8>(&g, (c0, c1, r0, r1), w, index, keys);
+        } else {
+            self.draw_rows::<16>(&g, (c0, c1, r0, r1), w, index, keys);
+        }
+    }
+
+    /// The rows `r0..=r1` of a grain's box `(c0, c1, r0, r1)` (not a single pixel) in chunks of
+    /// `N` ≤ [`LANES`] pixels.
+    #[inline(always)]
+    fn draw_rows<const N: usize>(
+        &mut self,
+        g: &GrainRaster,
+        (c0, c1, r0, r1): (i64, i64, i64, i64),
+        w: usize,
+        index: u32,
+        keys: &[u64],
+    ) {
+        const { assert!(N <= LANES) };
         let dx_last = (c1 - g.col_mid) as f32;
         for row in r0..=r1 {
             let base_q = g.base_q(row);
@@ -688,19 +709,19 @@ impl Renderer {
             let mut col = c0;
             while col <= c1 {
                 let k = row_k + col as usize;
-                // The buffers carry LANES pixels of padding, so that a chunk at the image's end
-                // stays inside them; lanes past c1 keep their values.
+                // The buffers carry LANES ≥ N pixels of padding, so that a chunk at the image's
+                // end stays inside them; lanes past c1 keep their values.
                 let (Some(depth), Some(level), Some(owner)) = (
-                    self.depth.get_mut(k..k + LANES),
-                    self.intensity.get_mut(k..k + LANES),
-                    self.owner.get_mut(k..k + LANES),
+                    self.depth.get_mut(k..k + N),
+                    self.intensity.get_mut(k..k + N),
+                    self.owner.get_mut(k..k + N),
                 ) else {
                     break;
                 };
                 let (Ok(depth), Ok(level), Ok(owner)) = (
-                    <&mut [f32; LANES]>::try_from(depth),
-                    <&mut [f32; LANES]>::try_from(level),
-                    <&mut [u32; LANES]>::try_from(owner),
+                    <&mut [f32; N]>::try_from(depth),
+                    <&mut [f32; N]>::try_from(level),
+                    <&mut [u32; N]>::try_from(owner),
                 ) else {
                     break;
                 };
@@ -709,7 +730,7 @@ impl Renderer {
                     // Rare: a pixel centre within rounding of the limb (the exact f64 test
                     // decides) or an exact depth tie. The whole rule, lane by lane (it leaves the
                     // lanes shade_chunk has drawn as they are).
-                    for (j, off) in LANE_OFFSET.iter().enumerate().take((c1 - col + 1) as usize) {
+                    for (j, off) in LANE_OFFSET.iter().enumerate().take(N.min((c1 - col + 1) as usize)) {
                         let q = g.q(dx_col + off, base_q);
                         let inside = if q.abs() <= g.eps { g.inside(col + j as i64, row) } else { q > 0.0 };
                         if !inside {
@@ -721,7 +742,7 @@ impl Renderer {
                         }
                     }
                 }
-                col += LANES as i64;
+                col += N as i64;
             }
         }
     }
@@ -885,7 +906,7 @@ impl GrainRaster {
         (self.depth_c - self.r * cos_theta, GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta)
     }
 
-    /// The rule on the [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row:
+    /// The rule on the `N` ≤ [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row:
     /// those up to `dx_last` that are surely in the disc (`q > eps`) and nearer than `depth` are
     /// drawn (depth, level, owner `index`); the other lanes keep their values. Returns whether a
     /// lane up to `dx_last` is within `eps` of the limb or surely in the disc at exactly the
@@ -893,25 +914,25 @@ impl GrainRaster {
     /// No branches, bitwise selects: this is what the compiler vectorises.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn shade_chunk(
+    fn shade_chunk<const N: usize>(
         &self,
-        depth: &mut [f32; LANES],
-        level: &mut [f32; LANES],
-        owner: &mut [u32; LANES],
+        depth: &mut [f32; N],
+        level: &mut [f32; N],
+        owner: &mut [u32; N],
         index: u32,
         dx_col: f32,
         dx_last: f32,
         base_q: f32,
     ) -> bool {
-        let mut q = [0.0f32; LANES];
-        let mut in_row = [0u32; LANES];
-        for j in 0..LANES {
+        let mut q = [0.0f32; N];
+        let mut in_row = [0u32; N];
+        for j in 0..N {
             let dxc = dx_col + LANE_OFFSET[j];
             q[j] = self.q(dxc, base_q);
             in_row[j] = lane_mask(dxc <= dx_last);
         }
         let mut rare = 0u32;
-        for j in 0..LANES {
+        for j in 0..N {
             let qj = q[j];
             let cos_theta = f32::from_bits(qj.to_bits() & lane_mask(qj > 0.0)).sqrt();
             let d = self.depth_c - self.r * cos_theta;

@@ -32,11 +32,13 @@
 //! outwards. Brightness scales with `exposure_s / REFERENCE_EXPOSURE_S` and saturates at 255.
 //!
 //! A pixel belongs to a grain's disc by an f64 test on its centre; its shading (cos θ, surface
-//! depth, grey level) is computed in f32 (the per-pixel rule is `GrainRaster`'s). Each grain
-//! rasterises only its bounding box, nearest grains first, 16 pixels of a row at a time without
-//! branches so that the compiler vectorises it (SSE2, or AVX2 where the CPU has it: the same IEEE
-//! operations, so the same bytes). A 4000-grain 256 × 512 frame costs about 0.65 ms on one core
-//! (2026 Xeon, AVX2).
+//! depth, grey level) is computed in f32 (the per-pixel rule is `GrainRaster`'s). An exact
+//! depth tie goes to the grain whose nearest point is nearer, then to the lower index, so the
+//! image does not depend on the drawing order. Each grain rasterises only its bounding box, in
+//! index order, 8 or 16 pixels of a row at a time without branches so that the compiler
+//! vectorises it (SSE2, or AVX2 where the CPU has it: the same IEEE operations, no FMA, so the
+//! same bytes). A 4000-grain 256 × 512 frame costs about 0.47 ms on one core with AVX2,
+//! 0.82 ms on the SSE2 path (shared 2-core Xeon VM, `four_thousand_grains_are_fast`).
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -660,7 +662,8 @@ impl Renderer {
     /// One grain: the pixels whose centres fall inside its disc, shaded as a Lambertian sphere
     /// lit along the view, kept where its surface is nearer than what is already there. A grain
     /// that covers no pixel centre lights its nearest pixel at full level. The per-pixel rule is
-    /// [`GrainRaster`]'s; this applies it [`LANES`] pixels of a row at a time.
+    /// [`GrainRaster`]'s, exact ties [`wins_tie`]'s; this applies them 8 or 16 pixels of a row at
+    /// a time.
     #[inline(always)]
     fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64, index: u32, keys: &[u64]) {
         let (w, h) = (proj.width_px as i64, proj.height_px as i64);
@@ -762,7 +765,7 @@ impl Renderer {
     }
 }
 
-/// Pixels of a row shaded at once by [`Renderer::draw_grain`].
+/// The widest chunk of a row shaded at once by [`Renderer::draw_grain`], and the buffers' padding.
 const LANES: usize = 16;
 /// Column offsets of the lanes of a chunk.
 const LANE_OFFSET: [f32; LANES] =

@@ -30,8 +30,15 @@
 //! centre is brightest) with a per-pixel depth buffer on the sphere surface (nearer grains
 //! occlude farther ones whatever the draw order); pistons as filled bright bars from their face
 //! outwards. Brightness scales with `exposure_s / REFERENCE_EXPOSURE_S` and saturates at 255.
-//! Each grain rasterises only its bounding box, so a 4000-grain frame costs well under a
-//! millisecond of shading (plus clearing the buffers).
+//!
+//! A pixel belongs to a grain's disc by an f64 test on its centre; its shading (cos θ, surface
+//! depth, grey level) is computed in f32 (the per-pixel rule is `GrainRaster`'s). An exact
+//! depth tie goes to the grain whose nearest point is nearer, then to the lower index, so the
+//! image does not depend on the drawing order. Each grain rasterises only its bounding box, in
+//! index order, 8 or 16 pixels of a row at a time without branches so that the compiler
+//! vectorises it (SSE2, or AVX2 where the CPU has it: the same IEEE operations, no FMA, so the
+//! same bytes). A 4000-grain 256 × 512 frame costs about 0.47 ms on one core with AVX2,
+//! 0.82 ms on the SSE2 path (shared 2-core Xeon VM, `four_thousand_grains_are_fast`).
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -482,8 +489,14 @@ pub struct Renderer {
     depth: Vec<f32>,
     /// Motion-blur accumulator.
     accum: Vec<f32>,
-    /// Grains in drawing order: (depth of the nearest surface point, index), nearest first.
-    order: Vec<(f64, u32)>,
+    /// Per grain, the depth of its nearest surface point as a [`depth_key`]: it decides exact
+    /// depth ties ([`wins_tie`]).
+    keys: Vec<u64>,
+    /// Index of the grain shown at each pixel. Read only where a grain of this frame has
+    /// written the pixel's depth, so never cleared.
+    owner: Vec<u32>,
+    /// Whether grains are drawn by the AVX2 build of the same code (detected at run time).
+    avx2: bool,
 }
 
 impl Renderer {
@@ -495,7 +508,12 @@ impl Renderer {
             intensity: Vec::new(),
             depth: Vec::new(),
             accum: Vec::new(),
-            order: Vec::new(),
+            keys: Vec::new(),
+            owner: Vec::new(),
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx2: false,
         })
     }
 
@@ -507,7 +525,7 @@ impl Renderer {
     /// Renders `scene` as seen by `view`.
     pub fn render(&mut self, view: CameraView, scene: &Scene<'_>) -> Result<Frame, CameraError> {
         let proj = self.rasterise(view, scene)?;
-        Ok(quantise(&self.intensity, &proj, self.config.exposure_gain()))
+        Ok(quantise(&self.intensity, &proj, self.config.exposure_gain(), self.avx2))
     }
 
     /// Renders an exposure with motion blur: the mean of `snapshots` (states at equally spaced
@@ -538,7 +556,7 @@ impl Renderer {
             }
         }
         let gain = self.config.exposure_gain() / snapshots.len() as f64;
-        Ok(quantise(&self.accum, &proj, gain))
+        Ok(quantise(&self.accum, &proj, gain, self.avx2))
     }
 
     /// Fills `intensity` (reference-exposure grey levels) for one instant.
@@ -547,28 +565,33 @@ impl Renderer {
         let proj = Projection::for_scene(&self.config, view, scene)?;
         let (w, h) = (proj.width_px as usize, proj.height_px as usize);
         self.intensity.clear();
-        self.intensity.resize(w * h, BACKGROUND_LEVEL as f32);
+        self.intensity.resize(w * h + LANES, BACKGROUND_LEVEL as f32);
         self.depth.clear();
-        self.depth.resize(w * h, f32::INFINITY);
+        self.depth.resize(w * h + LANES, f32::INFINITY);
+
+        self.owner.resize(w * h + LANES, u32::MAX);
 
         self.draw_walls(&proj, scene);
-        // Nearest first (stable: equal depths keep index order), so that the grains behind
-        // are rejected by the depth test before any shading.
-        let mut order = std::mem::take(&mut self.order);
-        order.clear();
+        let mut keys = std::mem::take(&mut self.keys);
+        keys.clear();
         for (index, (p, &r)) in scene.positions.iter().zip(scene.radii).enumerate() {
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite() && r.is_finite() && r > 0.0) {
-                self.order = order;
+                self.keys = keys;
                 return Err(CameraError::InvalidGrain { index });
             }
-            order.push((proj.depth_m(p) - r, index as u32));
+            keys.push(depth_key(proj.depth_m(p) - r));
         }
-        order.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for &(_, index) in &order {
-            let k = index as usize;
-            self.draw_grain(&proj, &scene.positions[k], scene.radii[k]);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the CPU has AVX2 (`Renderer::new` detected it), the only requirement of
+            // `draw_grains_avx2`.
+            unsafe { self.draw_grains_avx2(&proj, scene, &keys) };
+            self.keys = keys;
+            self.draw_pistons(&proj, scene);
+            return Ok(proj);
         }
-        self.order = order;
+        self.draw_grains(&proj, scene, &keys);
+        self.keys = keys;
         self.draw_pistons(&proj, scene);
         Ok(proj)
     }
@@ -615,62 +638,114 @@ impl Renderer {
         }
     }
 
+    /// [`Renderer::draw_grain`] for every grain, in index order (the image does not depend on
+    /// the order: [`wins_tie`] decides exact depth ties).
+    #[inline(always)]
+    fn draw_grains(&mut self, proj: &Projection, scene: &Scene<'_>, keys: &[u64]) {
+        for (index, (p, &r)) in scene.positions.iter().zip(scene.radii).enumerate() {
+            self.draw_grain(proj, p, r, index as u32, keys);
+        }
+    }
+
+    /// [`Renderer::draw_grains`] compiled for AVX2 (twice the lanes of the x86-64 baseline's
+    /// SSE2 per instruction). The arithmetic is the same IEEE f32/f64 operations (no FMA), so
+    /// the image is the same bytes on either path.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn draw_grains_avx2(&mut self, proj: &Projection, scene: &Scene<'_>, keys: &[u64]) {
+        self.draw_grains(proj, scene, keys);
+    }
+
     /// One grain: the pixels whose centres fall inside its disc, shaded as a Lambertian sphere
     /// lit along the view, kept where its surface is nearer than what is already there. A grain
-    /// that covers no pixel centre lights its nearest pixel at full level.
-    #[inline]
-    fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64) {
+    /// that covers no pixel centre lights its nearest pixel at full level. The per-pixel rule is
+    /// [`GrainRaster`]'s, exact ties [`wins_tie`]'s; this applies them 8 or 16 pixels of a row at
+    /// a time.
+    #[inline(always)]
+    fn draw_grain(&mut self, proj: &Projection, p: &Vector3<f64>, r: f64, index: u32, keys: &[u64]) {
         let (w, h) = (proj.width_px as i64, proj.height_px as i64);
-        let (u, v) = proj.pixel_from_cell(p);
-        let (ru, rv) = (r * proj.fx_px_per_m, r * proj.fy_px_per_m);
-        let depth_c = proj.depth_m(p);
-        let (mut c0, mut c1) = (ceil_i64(u - ru), floor_i64(u + ru));
-        let (mut r0, mut r1) = (ceil_i64(v - rv), floor_i64(v + rv));
-        if c0 > c1 || r0 > r1 {
-            // Smaller than a pixel and between pixel centres: light the nearest pixel so the grain
-            // does not vanish.
-            (c0, c1, r0, r1) = (u.round() as i64, u.round() as i64, v.round() as i64, v.round() as i64);
-        }
-        let (c0, c1, r0, r1) = (c0.max(0), c1.min(w - 1), r0.max(0), r1.min(h - 1));
-        if c0 > c1 || r0 > r1 {
+        let g = GrainRaster::new(proj, p, r);
+        let Some((c0, c1, r0, r1)) = g.bounds(w, h) else {
+            return;
+        };
+        let w = w as usize;
+        if c0 == c1 && r0 == r1 {
+            let k = r0 as usize * w + c0 as usize;
+            let (depth, level) = g.single(c0, r0);
+            if let (Some(d), Some(i), Some(o)) =
+                (self.depth.get_mut(k), self.intensity.get_mut(k), self.owner.get_mut(k))
+            {
+                if depth < *d || (depth == *d && wins_tie(keys, index, *o)) {
+                    (*d, *i, *o) = (depth, level, index);
+                }
+            }
             return;
         }
-        let inv_r2 = 1.0 / (r * r);
-        let (inv_fx, inv_fy) = (1.0 / proj.fx_px_per_m, 1.0 / proj.fy_px_per_m);
-        let w = w as usize;
-        // Depth of the grain's nearest point: a pixel already at or nearer than it cannot
-        // change (the surface depth depth_c − r cos θ is never below it, also after rounding).
-        let near = (depth_c - r) as f32;
-        let single = c0 == c1 && r0 == r1;
+        // Narrow grains (the 8–9 px wide R = 0.5 mm ones at the default scale) in chunks of 8
+        // where they fit, the others of 16.
+        if c1 - c0 < 8 {
+            self.draw_rows::<8>(&g, (c0, c1, r0, r1), w, index, keys);
+        } else {
+            self.draw_rows::<16>(&g, (c0, c1, r0, r1), w, index, keys);
+        }
+    }
+
+    /// The rows `r0..=r1` of a grain's box `(c0, c1, r0, r1)` (not a single pixel) in chunks of
+    /// `N` ≤ [`LANES`] pixels.
+    #[inline(always)]
+    fn draw_rows<const N: usize>(
+        &mut self,
+        g: &GrainRaster,
+        (c0, c1, r0, r1): (i64, i64, i64, i64),
+        w: usize,
+        index: u32,
+        keys: &[u64],
+    ) {
+        const { assert!(N <= LANES) };
+        let dx_last = (c1 - g.col_mid) as f32;
         for row in r0..=r1 {
-            let dy = (row as f64 - v) * inv_fy;
-            let base = row as usize * w;
-            // The disc's chord on this row, widened by 10⁻⁶ px: the test on q below decides.
-            let (mut a, mut b) = (c0, c1);
-            if !single {
-                let half_px = (r * r - dy * dy).max(0.0).sqrt() * proj.fx_px_per_m + 1e-6;
-                a = a.max(ceil_i64(u - half_px));
-                b = b.min(floor_i64(u + half_px));
-            }
-            for col in a..=b {
-                if near >= self.depth[base + col as usize] {
-                    continue;
-                }
-                let dx = (col as f64 - u) * inv_fx;
-                let mut q = 1.0 - (dx * dx + dy * dy) * inv_r2;
-                if q < 0.0 {
-                    if !single {
-                        continue;
+            let base_q = g.base_q(row);
+            let row_k = row as usize * w;
+            let mut col = c0;
+            while col <= c1 {
+                let k = row_k + col as usize;
+                // The buffers carry LANES ≥ N pixels of padding, so that a chunk at the image's
+                // end stays inside them; lanes past c1 keep their values.
+                let (Some(depth), Some(level), Some(owner)) = (
+                    self.depth.get_mut(k..k + N),
+                    self.intensity.get_mut(k..k + N),
+                    self.owner.get_mut(k..k + N),
+                ) else {
+                    break;
+                };
+                let (Ok(depth), Ok(level), Ok(owner)) = (
+                    <&mut [f32; N]>::try_from(depth),
+                    <&mut [f32; N]>::try_from(level),
+                    <&mut [u32; N]>::try_from(owner),
+                ) else {
+                    break;
+                };
+                let dx_col = (col - g.col_mid) as f32;
+                if g.shade_chunk(depth, level, owner, index, dx_col, dx_last, base_q) {
+                    // Rare: a pixel centre within rounding of the limb (the exact f64 test
+                    // decides) or an exact depth tie. The whole rule, lane by lane (it leaves the
+                    // lanes shade_chunk has drawn as they are).
+                    for (j, off) in LANE_OFFSET.iter().enumerate().take(N.min((c1 - col + 1) as usize)) {
+                        let q = g.q(dx_col + off, base_q);
+                        let inside = if q.abs() <= g.eps { g.inside(col + j as i64, row) } else { q > 0.0 };
+                        if !inside {
+                            continue;
+                        }
+                        let (d, l) = g.shade(q);
+                        if d < depth[j] || (d == depth[j] && wins_tie(keys, index, owner[j])) {
+                            (depth[j], level[j], owner[j]) = (d, l, index);
+                        }
                     }
-                    q = 1.0;
                 }
-                let cos_theta = q.sqrt();
-                let depth = (depth_c - r * cos_theta) as f32;
-                let k = base + col as usize;
-                if depth < self.depth[k] {
-                    self.depth[k] = depth;
-                    self.intensity[k] = grain_level(cos_theta) as f32;
-                }
+                col += N as i64;
             }
         }
     }
@@ -690,11 +765,253 @@ impl Renderer {
     }
 }
 
+/// The widest chunk of a row shaded at once by [`Renderer::draw_grain`], and the buffers' padding.
+const LANES: usize = 16;
+/// Column offsets of the lanes of a chunk.
+const LANE_OFFSET: [f32; LANES] =
+    [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0];
+
+/// All ones where `b`, else zero: a lane mask for bitwise selects (which vectorise).
+#[inline(always)]
+fn lane_mask(b: bool) -> u32 {
+    0u32.wrapping_sub(u32::from(b))
+}
+
+/// `if mask { a } else { b }` for a [`lane_mask`].
+#[inline(always)]
+fn select(mask: u32, a: f32, b: f32) -> f32 {
+    f32::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
+}
+
+/// One grain's disc in image coordinates, and the per-pixel rule that draws it.
+///
+/// The rule (the reference renderer of the tests applies it pixel by pixel over the bounding
+/// box, the fast path a chunk of a row at a time):
+/// - the bounding box is the pixels with centres in `[u − r_u, u + r_u] × [v − r_v, v + r_v]`
+///   (`r_u`, `r_v` the radius in px), clipped to the image; a grain whose box holds a single
+///   pixel is drawn by [`GrainRaster::single`] (f64, the rule of a sub-pixel grain);
+/// - a pixel belongs to the disc when `1 − (dx² + dy²)/r² ≥ 0` in f64 (`dx`, `dy` its centre's
+///   offsets from the grain's centre in m) ([`GrainRaster::inside`]);
+/// - its shading uses `q = (1 − dy²/r²) − dx²/r_u²` in f32 ([`GrainRaster::base_q`],
+///   [`GrainRaster::q`]: `dx = (col − col_mid) − u_frac` in px), `cos θ = √max(q, 0)`, the
+///   surface depth `depth_c − r·cos θ` and the level `GRAIN_PEAK_LEVEL · (a + (1 − a)·cos θ)`,
+///   all in f32 ([`GrainRaster::shade`]).
+///
+/// The f32 `q` is within [`GrainRaster::eps`] of the f64 one, so the fast path decides the
+/// membership from `q` alone except within `eps` of the limb, where it asks
+/// [`GrainRaster::inside`].
+#[derive(Clone, Copy, Debug)]
+struct GrainRaster {
+    /// Centre, image coordinates (px).
+    u: f64,
+    /// Centre, image coordinates (px).
+    v: f64,
+    /// Radius in px, horizontally.
+    ru: f64,
+    /// Radius in px, vertically.
+    rv: f64,
+    /// Radius (m).
+    r_m: f64,
+    /// Depth of the centre (m).
+    depth_c_m: f64,
+    /// Horizontal scale (px per m).
+    fx: f64,
+    /// Vertical scale (px per m).
+    fy: f64,
+    /// The column nearest the centre (`⌊u + ½⌋`).
+    col_mid: i64,
+    /// `u − col_mid` (px), in [−½, ½].
+    u_frac: f32,
+    /// 1 / r_u² (1/px²).
+    inv_ru2: f32,
+    /// 1 / r_v² (1/px²).
+    inv_rv2: f64,
+    /// Bound on |q(f32) − q(f64)| over the bounding box, with a wide margin.
+    eps: f32,
+    /// Depth of the centre (m).
+    depth_c: f32,
+    /// Radius (m).
+    r: f32,
+}
+
+impl GrainRaster {
+    #[inline(always)]
+    fn new(proj: &Projection, p: &Vector3<f64>, r: f64) -> Self {
+        let (u, v) = proj.pixel_from_cell(p);
+        let ru = r * proj.fx_px_per_m;
+        let col_mid = floor_i64(u + 0.5);
+        let depth_c_m = proj.depth_m(p);
+        let rv = r * proj.fy_px_per_m;
+        GrainRaster {
+            u,
+            v,
+            ru,
+            rv,
+            r_m: r,
+            depth_c_m,
+            fx: proj.fx_px_per_m,
+            fy: proj.fy_px_per_m,
+            col_mid,
+            u_frac: (u - col_mid as f64) as f32,
+            inv_ru2: (1.0 / (ru * ru)) as f32,
+            inv_rv2: 1.0 / (rv * rv),
+            // In the box |dx| ≤ r_u and 0 ≤ 1 − dy²/r² ≤ 1: a few f32 roundings of numbers ≤ 1
+            // (≲ 3·10⁻⁷) plus u_frac's rounding (≤ 3·10⁻⁸ px) scaled by 2/r_u.
+            eps: (1e-5 + 1e-6 / ru) as f32,
+            depth_c: depth_c_m as f32,
+            r: r as f32,
+        }
+    }
+
+    /// The bounding box `(c0, c1, r0, r1)` clipped to a `w × h` image (see the type's rule);
+    /// `None` if it lies outside.
+    #[inline(always)]
+    fn bounds(&self, w: i64, h: i64) -> Option<(i64, i64, i64, i64)> {
+        let (mut c0, mut c1) = (ceil_i64(self.u - self.ru), floor_i64(self.u + self.ru));
+        let (mut r0, mut r1) = (ceil_i64(self.v - self.rv), floor_i64(self.v + self.rv));
+        if c0 > c1 || r0 > r1 {
+            // Smaller than a pixel and between pixel centres: the nearest pixel, so that the
+            // grain does not vanish.
+            let (col, row) = (self.u.round() as i64, self.v.round() as i64);
+            (c0, c1, r0, r1) = (col, col, row, row);
+        }
+        let (c0, c1, r0, r1) = (c0.max(0), c1.min(w - 1), r0.max(0), r1.min(h - 1));
+        (c0 <= c1 && r0 <= r1).then_some((c0, c1, r0, r1))
+    }
+
+    /// Whether the centre of pixel `(col, row)` lies in the disc (f64).
+    #[inline]
+    fn inside(&self, col: i64, row: i64) -> bool {
+        let dx = (col as f64 - self.u) / self.fx;
+        let dy = (row as f64 - self.v) / self.fy;
+        1.0 - (dx * dx + dy * dy) / (self.r_m * self.r_m) >= 0.0
+    }
+
+    /// `1 − dy²/r²` of row `row`, as `1 − dy_px²/r_v²` (f64, rounded to f32).
+    #[inline(always)]
+    fn base_q(&self, row: i64) -> f32 {
+        let dy_px = row as f64 - self.v;
+        (1.0 - dy_px * dy_px * self.inv_rv2) as f32
+    }
+
+    /// `q` (f32) of the pixel `dx_col = col − col_mid` columns right of the centre column on a
+    /// row of [`GrainRaster::base_q`] `base_q`.
+    #[inline(always)]
+    fn q(&self, dx_col: f32, base_q: f32) -> f32 {
+        let dx = dx_col - self.u_frac;
+        base_q - dx * dx * self.inv_ru2
+    }
+
+    /// Surface depth (m) and level (reference exposure) of a disc pixel of [`GrainRaster::q`] `q`.
+    #[inline(always)]
+    fn shade(&self, q: f32) -> (f32, f32) {
+        let cos_theta = if q > 0.0 { q } else { 0.0 }.sqrt();
+        (self.depth_c - self.r * cos_theta, GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta)
+    }
+
+    /// The rule on the `N` ≤ [`LANES`] pixels `dx_col, dx_col + 1, …` (`dx = col − col_mid`) of a row:
+    /// those up to `dx_last` that are surely in the disc (`q > eps`) and nearer than `depth` are
+    /// drawn (depth, level, owner `index`); the other lanes keep their values. Returns whether a
+    /// lane up to `dx_last` is within `eps` of the limb or surely in the disc at exactly the
+    /// depth already there (left for the caller: [`GrainRaster::inside`], [`wins_tie`]).
+    /// No branches, bitwise selects: this is what the compiler vectorises.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn shade_chunk<const N: usize>(
+        &self,
+        depth: &mut [f32; N],
+        level: &mut [f32; N],
+        owner: &mut [u32; N],
+        index: u32,
+        dx_col: f32,
+        dx_last: f32,
+        base_q: f32,
+    ) -> bool {
+        let mut q = [0.0f32; N];
+        let mut in_row = [0u32; N];
+        for j in 0..N {
+            let dxc = dx_col + LANE_OFFSET[j];
+            q[j] = self.q(dxc, base_q);
+            in_row[j] = lane_mask(dxc <= dx_last);
+        }
+        let mut rare = 0u32;
+        for j in 0..N {
+            let qj = q[j];
+            let cos_theta = f32::from_bits(qj.to_bits() & lane_mask(qj > 0.0)).sqrt();
+            let d = self.depth_c - self.r * cos_theta;
+            let l = GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta;
+            let sure = in_row[j] & lane_mask(qj > self.eps);
+            let take = sure & lane_mask(d < depth[j]);
+            rare |= (in_row[j] & lane_mask(qj.abs() <= self.eps)) | (sure & lane_mask(d == depth[j]));
+            depth[j] = select(take, d, depth[j]);
+            level[j] = select(take, l, level[j]);
+            owner[j] = (index & take) | (owner[j] & !take);
+        }
+        rare != 0
+    }
+
+    /// Depth and level of the single pixel `(col, row)` of a grain whose box holds no other
+    /// (f64, as [`grain_level`]): inside the disc it is shaded, else it gets the peak level.
+    fn single(&self, col: i64, row: i64) -> (f32, f32) {
+        let dx = (col as f64 - self.u) / self.fx;
+        let dy = (row as f64 - self.v) / self.fy;
+        let mut q = 1.0 - (dx * dx + dy * dy) / (self.r_m * self.r_m);
+        if q < 0.0 {
+            q = 1.0;
+        }
+        let cos_theta = q.sqrt();
+        ((self.depth_c_m - self.r_m * cos_theta) as f32, grain_level(cos_theta) as f32)
+    }
+
+    /// The rule on one pixel of the box (not a single-pixel box): `Some((depth, level))` if it
+    /// is in the disc.
+    #[cfg(test)]
+    fn pixel(&self, col: i64, row: i64) -> Option<(f32, f32)> {
+        self.inside(col, row).then(|| self.shade(self.q((col - self.col_mid) as f32, self.base_q(row))))
+    }
+}
+
+/// [`grain_level`] as `GRAIN_LEVEL_0 + GRAIN_LEVEL_1 · cos θ` (f32).
+const GRAIN_LEVEL_0: f32 = (GRAIN_PEAK_LEVEL * GRAIN_AMBIENT_FRACTION) as f32;
+/// See [`GRAIN_LEVEL_0`].
+const GRAIN_LEVEL_1: f32 = (GRAIN_PEAK_LEVEL * (1.0 - GRAIN_AMBIENT_FRACTION)) as f32;
+
 /// Scales reference-exposure levels by `gain`, rounds and saturates them to mono8.
-fn quantise(levels: &[f32], proj: &Projection, gain: f64) -> Frame {
+/// `avx2`: the CPU has AVX2 (the same arithmetic, twice the lanes).
+fn quantise(levels: &[f32], proj: &Projection, gain: f64, avx2: bool) -> Frame {
     let gain = gain as f32;
-    let data = levels.iter().map(|&i| mono8(i * gain)).collect();
-    Frame { width: proj.width_px, height: proj.height_px, data }
+    let n = proj.width_px as usize * proj.height_px as usize;
+    // The buffers carry padding past the image (see `Renderer::draw_grain`).
+    let levels = levels.get(..n).unwrap_or(levels);
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller found AVX2 on this CPU, the only requirement of `mono8_all_avx2`.
+        let data = unsafe { mono8_all_avx2(levels, gain) };
+        return Frame { width: proj.width_px, height: proj.height_px, data };
+    }
+    let _ = avx2;
+    Frame { width: proj.width_px, height: proj.height_px, data: mono8_all(levels, gain) }
+}
+
+/// [`mono8`] of every level times `gain`.
+#[inline(always)]
+fn mono8_all(levels: &[f32], gain: f32) -> Vec<u8> {
+    let mut data = vec![0u8; levels.len()];
+    // A plain loop (not `collect`, a call of its own): inlined, so the AVX2 build covers it.
+    for (d, &i) in data.iter_mut().zip(levels) {
+        *d = mono8(i * gain);
+    }
+    data
+}
+
+/// [`mono8_all`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn mono8_all_avx2(levels: &[f32], gain: f32) -> Vec<u8> {
+    mono8_all(levels, gain)
 }
 
 /// `x.floor() as i64` without the libm call (exact for |x| < 2⁶³; NaN → 0).
@@ -719,13 +1036,44 @@ fn ceil_i64(x: f64) -> i64 {
     }
 }
 
-/// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) without the libm
-/// call: clamped first, truncated, and the exact fraction compared with ½.
+/// `x.round().clamp(0.0, 255.0) as u8` (round half away from zero, NaN → 0) in f32 arithmetic
+/// only, so that [`quantise`] vectorises: clamped, floored with the 2²³ trick (`(c + 2²³) − 2²³`
+/// is `c` rounded to an integer, exactly, for 0 ≤ c ≤ 255), the exact fraction compared with ½,
+/// and the integer read from the low mantissa bits of `level + 2²³`. Checked against the
+/// definition on every f32 in [−400, 400], NaN and ±∞.
 #[inline(always)]
 fn mono8(x: f32) -> u8 {
-    let c = x.clamp(0.0, 255.0);
-    let k = c as u8;
-    k + u8::from(c - f32::from(k) >= 0.5)
+    const TWO_23: f32 = 8_388_608.0;
+    let c = if x > 0.0 { x } else { 0.0 };
+    let c = if c < 255.0 { c } else { 255.0 };
+    let nearest = (c + TWO_23) - TWO_23;
+    let floor = if nearest > c { nearest - 1.0 } else { nearest };
+    let rounded = if c - floor >= 0.5 { floor + 1.0 } else { floor };
+    (rounded + TWO_23).to_bits() as u8
+}
+
+/// Whether grain `index` takes a pixel that grain `owner` shows at exactly the same depth: the
+/// grain with the nearer [`depth_key`] (its nearest surface point), then the lower index, is
+/// seen. This is the order of a stable nearest-first sort, so the image is what drawing in that
+/// order with a strict depth test gives, whatever the order the grains are drawn in.
+#[inline]
+fn wins_tie(keys: &[u64], index: u32, owner: u32) -> bool {
+    match (keys.get(index as usize), keys.get(owner as usize)) {
+        (Some(k_index), Some(k_owner)) => (k_index, index) < (k_owner, owner),
+        _ => false,
+    }
+}
+
+/// An f64 as a u64 of the same order ([`f64::total_cmp`]'s): the sign bit flipped for
+/// positive values, every bit for negative ones.
+#[inline(always)]
+fn depth_key(x: f64) -> u64 {
+    let bits = x.to_bits();
+    if bits >> 63 == 0 {
+        bits | 1 << 63
+    } else {
+        !bits
+    }
 }
 
 /// Grey level (reference exposure) of a grain surface whose normal makes angle θ with the view:
@@ -1030,40 +1378,33 @@ mod tests {
     }
 
     /// The straightforward renderer: every grain in index order over its whole bounding box,
-    /// shaded, depth-tested, then `round().clamp()` to mono8.
+    /// each pixel by [`GrainRaster`]'s rule (f64 disc membership, f32 shading), depth-tested
+    /// (an exact tie to the nearer key, then the lower index), then `round().clamp()` to mono8.
     fn reference_frame(r: &mut Renderer, view: CameraView, s: &Scene<'_>) -> Result<Vec<u8>, CameraError> {
         let proj = Projection::for_scene(&r.config, view, s)?;
         let (w, h) = (proj.width_px as usize, proj.height_px as usize);
         r.intensity = vec![BACKGROUND_LEVEL as f32; w * h];
         r.depth = vec![f32::INFINITY; w * h];
+        let mut owner: Vec<Option<(u64, usize)>> = vec![None; w * h];
         r.draw_walls(&proj, s);
-        for (p, &rad) in s.positions.iter().zip(s.radii) {
-            let (u, v) = proj.pixel_from_cell(p);
-            let (ru, rv) = (rad * proj.fx_px_per_m, rad * proj.fy_px_per_m);
-            let depth_c = proj.depth_m(p);
-            let (mut c0, mut c1) = ((u - ru).ceil() as i64, (u + ru).floor() as i64);
-            let (mut r0, mut r1) = ((v - rv).ceil() as i64, (v + rv).floor() as i64);
-            if c0 > c1 || r0 > r1 {
-                (c0, c1, r0, r1) = (u.round() as i64, u.round() as i64, v.round() as i64, v.round() as i64);
-            }
-            let single = c0 == c1 && r0 == r1;
-            for row in r0.max(0)..=r1.min(h as i64 - 1) {
-                for col in c0.max(0)..=c1.min(w as i64 - 1) {
-                    let dx = (col as f64 - u) / proj.fx_px_per_m;
-                    let dy = (row as f64 - v) / proj.fy_px_per_m;
-                    let mut q = 1.0 - (dx * dx + dy * dy) / (rad * rad);
-                    if q < 0.0 {
-                        if !single {
-                            continue;
-                        }
-                        q = 1.0;
-                    }
-                    let cos_theta = q.sqrt();
-                    let depth = (depth_c - rad * cos_theta) as f32;
+        for (index, (p, &rad)) in s.positions.iter().zip(s.radii).enumerate() {
+            let key = (depth_key(proj.depth_m(p) - rad), index);
+            let g = GrainRaster::new(&proj, p, rad);
+            let Some((c0, c1, r0, r1)) = g.bounds(w as i64, h as i64) else {
+                continue;
+            };
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    let shaded =
+                        if c0 == c1 && r0 == r1 { Some(g.single(col, row)) } else { g.pixel(col, row) };
                     let k = row as usize * w + col as usize;
-                    if depth < r.depth[k] {
-                        r.depth[k] = depth;
-                        r.intensity[k] = grain_level(cos_theta) as f32;
+                    if let Some((depth, level)) = shaded {
+                        let tie_won = owner[k].is_some_and(|o| key < o);
+                        if depth < r.depth[k] || (depth == r.depth[k] && tie_won) {
+                            r.depth[k] = depth;
+                            r.intensity[k] = level;
+                            owner[k] = Some(key);
+                        }
                     }
                 }
             }
@@ -1073,7 +1414,109 @@ mod tests {
         Ok(r.intensity.iter().map(|&i| (i * gain).round().clamp(0.0, 255.0) as u8).collect())
     }
 
-    /// The fast path (nearest first, depth pre-test, chord spans, integer rounding) gives the
+    /// The AVX2 and the baseline (SSE2) builds of the grain loop give the same bytes (where the
+    /// CPU has AVX2; elsewhere both renders take the baseline path).
+    #[test]
+    fn avx2_and_baseline_paths_agree() -> Result<(), CameraError> {
+        let mut pos = Vec::new();
+        let mut radii = Vec::new();
+        let mut k = 0u64;
+        while pos.len() < 3000 {
+            k += 1;
+            let h = |s: u64| ((k.wrapping_mul(s) % 10_007) as f64 / 10_007.0) - 0.5;
+            pos.push(Vector3::new(0.028 * h(7919), 0.028 * h(104_729), 0.036 * h(1_299_709)));
+            radii.push(R * (0.05 + 1.5 * (h(15_485_863) + 0.5)));
+        }
+        let s = scene(&pos, &radii, &[]);
+        let mut simd = Renderer::new(CameraConfig::default())?;
+        let mut baseline = Renderer::new(CameraConfig::default())?;
+        baseline.avx2 = false;
+        for view in CameraView::ALL {
+            assert_eq!(simd.render(view, &s)?, baseline.render(view, &s)?, "{view:?}");
+        }
+        Ok(())
+    }
+
+    /// An exact depth tie at a pixel goes to the grain with the nearer nearest point (the order
+    /// of the old nearest-first stable sort), not to the grain drawn first: grain 1 (nearer
+    /// key) seen off-centre ties with grain 0 seen at its centre, and grain 1 shows.
+    #[test]
+    fn exact_depth_tie_goes_to_the_nearer_key() -> Result<(), CameraError> {
+        let cfg = CameraConfig::default();
+        let proj = Projection::for_scene(&cfg, CameraView::A, &scene(&[], &[], &[]))?;
+        let cell = |col: f64, row: f64, x: f64| {
+            Vector3::new(
+                x,
+                -(col - proj.cx_px) / proj.fx_px_per_m,
+                proj.z_mid_m - (row - proj.cy_px) / proj.fy_px_per_m,
+            )
+        };
+        let (col, row) = (103i64, 200i64);
+        // Grain 1: centred 3 px left of the pixel, so cos θ ≈ 0.7 there.
+        let a = cell(100.0, 200.0, -5e-3);
+        let ga = GrainRaster::new(&proj, &a, R);
+        let (depth_a, level_a) = ga.pixel(col, row).ok_or(CameraError::NoSnapshot)?;
+        // Grain 0: centred on the pixel, moved along the view until its depth there is the same f32.
+        let r_b = 0.3e-3;
+        let x0 = f64::from(depth_a) - proj.half_depth_m + r_b;
+        let b = (-3000..3000)
+            .map(|k| cell(col as f64, row as f64, x0 + k as f64 * 1e-11))
+            .find(|b| GrainRaster::new(&proj, b, r_b).pixel(col, row).is_some_and(|(d, _)| d == depth_a))
+            .ok_or(CameraError::NoSnapshot)?;
+        let (_, level_b) = GrainRaster::new(&proj, &b, r_b).pixel(col, row).ok_or(CameraError::NoSnapshot)?;
+        assert!(depth_key(proj.depth_m(&a) - R) < depth_key(proj.depth_m(&b) - r_b));
+        assert!(level_b > level_a + 20.0, "{level_b} vs {level_a}");
+        let (pos, radii) = ([b, a], [r_b, R]);
+        let s = scene(&pos, &radii, &[]);
+        let mut baseline = Renderer::new(cfg)?;
+        baseline.avx2 = false;
+        for mut renderer in [Renderer::new(cfg)?, baseline] {
+            let f = renderer.render(CameraView::A, &s)?;
+            assert_eq!(f.pixel(col as u32, row as u32), Some(mono8(level_a)));
+            assert_eq!(f.data, reference_frame(&mut Renderer::new(cfg)?, CameraView::A, &s)?);
+        }
+        Ok(())
+    }
+
+    /// Pixel centres on the limb (grains centred on a pixel centre, radii of whole pixels) are
+    /// where the f32 `q` cannot decide: the fast path's exact f64 test there gives the
+    /// reference's image.
+    #[test]
+    fn limb_pixels_follow_the_exact_test() -> Result<(), CameraError> {
+        let cfg = CameraConfig::default();
+        let proj = Projection::for_scene(&cfg, CameraView::A, &scene(&[], &[], &[]))?;
+        let mut pos = Vec::new();
+        let mut radii = Vec::new();
+        for (i, radius_px) in [2.0, 3.0, 4.0, 5.0, 7.0, 10.0].into_iter().enumerate() {
+            let (col, row) = (20.0 + 40.0 * i as f64, 100.0 + 40.0 * i as f64);
+            let y = -(col - proj.cx_px) / proj.fx_px_per_m;
+            let z = proj.z_mid_m - (row - proj.cy_px) / proj.fy_px_per_m;
+            pos.push(Vector3::new(-5e-3 + 1e-3 * i as f64, y, z));
+            radii.push(radius_px / proj.fx_px_per_m);
+        }
+        // The scene must hold pixels within eps of the limb, else this tests nothing.
+        let mut near_limb = 0;
+        for (p, &rad) in pos.iter().zip(&radii) {
+            let g = GrainRaster::new(&proj, p, rad);
+            let (c0, c1, r0, r1) = g.bounds(256, 512).ok_or(CameraError::NoSnapshot)?;
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    near_limb += usize::from(g.q((col - g.col_mid) as f32, g.base_q(row)).abs() <= g.eps);
+                }
+            }
+        }
+        assert!(near_limb >= 24, "{near_limb} pixels near the limb");
+        let s = scene(&pos, &radii, &[]);
+        let (mut fast, mut slow) = (Renderer::new(cfg)?, Renderer::new(cfg)?);
+        for view in CameraView::ALL {
+            let f = fast.render(view, &s)?;
+            assert_eq!(f.data, reference_frame(&mut slow, view, &s)?, "{view:?}");
+        }
+        Ok(())
+    }
+
+    /// The fast path (chunks of LANES pixels, the exact test near the limb, ties by key,
+    /// integer rounding) gives the
     /// reference renderer's image: 3000 overlapping grains of mixed radii, both views, a
     /// bright exposure that saturates, sub-pixel grains included.
     #[test]

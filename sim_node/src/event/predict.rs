@@ -217,7 +217,15 @@ mod tests {
     #[test]
     fn floor_i64_is_floor_as_i64_for_every_kind_of_input() {
         let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e-300, -1e-300, 4.0e15 + 0.5];
-        xs.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 9.3e18, -9.3e18, -9.223372036854775808e18]);
+        xs.extend([
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            9.3e18,
+            -9.3e18,
+            i64::MIN as f64,
+            -(2f64.powi(63)) - 4096.0,
+        ]);
         let mut x = -1234.567_f64;
         while x < 1234.0 {
             xs.push(x);

@@ -205,7 +205,9 @@ fn shipped_dem_results_stay_reusable_and_event_cases_name_their_engine() {
         }
         let Ok(text) = std::fs::read_to_string(results.join(format!("{}.json", c.id))) else { continue };
         let r: sim_node::validation::CaseResult = serde_json::from_str(&text).unwrap();
-        if r.engine.starts_with("soft-sphere") && r.status != sim_node::validation::CaseStatus::NotRun {
+        // "dem" today; results written before engines had short names say "soft-sphere …".
+        let dem = r.engine == "dem" || r.engine.starts_with("soft-sphere");
+        if dem && r.status != sim_node::validation::CaseStatus::NotRun {
             assert!(label == "dem" || label == "none", "{}: {label}", c.id);
             assert_eq!(r.case_json, serde_json::to_string(&resolved).unwrap(), "{}: not reusable", c.id);
             checked += 1;

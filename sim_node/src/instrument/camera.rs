@@ -1414,10 +1414,9 @@ mod tests {
         Ok(r.intensity.iter().map(|&i| (i * gain).round().clamp(0.0, 255.0) as u8).collect())
     }
 
-    /// The AVX2 and the baseline (SSE2) builds of the grain loop give the same bytes (where the
-    /// CPU has AVX2; elsewhere both renders take the baseline path).
-    #[test]
-    fn avx2_and_baseline_paths_agree() -> Result<(), CameraError> {
+    /// 3000 overlapping grains of mixed radii (0.05 R to 1.55 R, sub-pixel ones included),
+    /// a deterministic quasi-random fill of the slab |z| < 18 mm.
+    fn mixed_grains() -> (Vec<Vector3<f64>>, Vec<f64>) {
         let mut pos = Vec::new();
         let mut radii = Vec::new();
         let mut k = 0u64;
@@ -1427,6 +1426,14 @@ mod tests {
             pos.push(Vector3::new(0.028 * h(7919), 0.028 * h(104_729), 0.036 * h(1_299_709)));
             radii.push(R * (0.05 + 1.5 * (h(15_485_863) + 0.5)));
         }
+        (pos, radii)
+    }
+
+    /// The AVX2 and the baseline (SSE2) builds of the grain loop give the same bytes (where the
+    /// CPU has AVX2; elsewhere both renders take the baseline path).
+    #[test]
+    fn avx2_and_baseline_paths_agree() -> Result<(), CameraError> {
+        let (pos, radii) = mixed_grains();
         let s = scene(&pos, &radii, &[]);
         let mut simd = Renderer::new(CameraConfig::default())?;
         let mut baseline = Renderer::new(CameraConfig::default())?;
@@ -1521,15 +1528,7 @@ mod tests {
     /// bright exposure that saturates, sub-pixel grains included.
     #[test]
     fn fast_renderer_matches_the_reference() -> Result<(), CameraError> {
-        let mut pos = Vec::new();
-        let mut radii = Vec::new();
-        let mut k = 0u64;
-        while pos.len() < 3000 {
-            k += 1;
-            let h = |s: u64| ((k.wrapping_mul(s) % 10_007) as f64 / 10_007.0) - 0.5;
-            pos.push(Vector3::new(0.028 * h(7919), 0.028 * h(104_729), 0.036 * h(1_299_709)));
-            radii.push(R * (0.05 + 1.5 * (h(15_485_863) + 0.5)));
-        }
+        let (pos, radii) = mixed_grains();
         let s = scene(&pos, &radii, &[]);
         for gain_cfg in [
             CameraConfig::default(),

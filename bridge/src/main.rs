@@ -284,21 +284,13 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         stop: Some(stop),
     };
     options.validate()?;
-    if !(0.0..=600.0).contains(&args.bus_wait_s) {
-        return Err(replay::ReplayError::Invalid {
-            what: "--bus-wait-s",
-            value: args.bus_wait_s.to_string(),
-            reason: "0 to 600 seconds",
+    for (what, value, max_s, reason) in [
+        ("--bus-wait-s", args.bus_wait_s, 600.0, "0 to 600 seconds"),
+        ("--settle-s", args.settle_s, 60.0, "0 to 60 seconds"),
+    ] {
+        if !(0.0..=max_s).contains(&value) {
+            return Err(replay::ReplayError::Invalid { what, value: value.to_string(), reason }.into());
         }
-        .into());
-    }
-    if !(0.0..=60.0).contains(&args.settle_s) {
-        return Err(replay::ReplayError::Invalid {
-            what: "--settle-s",
-            value: args.settle_s.to_string(),
-            reason: "0 to 60 seconds",
-        }
-        .into());
     }
     let has_sink = args.to_mcap.is_some()
         || args.ros2

@@ -125,6 +125,12 @@ pub fn kolmogorov_quantile(alpha: f64) -> Option<f64> {
 /// docs/decisions/0009-ks-classes.md has the data and what the calibration changed.
 pub const CALIBRATED_CLASSES: usize = 313;
 
+/// The k of result files written before k was calibrated (A9's first guess, 100): the serde
+/// default of their `ks_classes` fields, so that such files are recognised and not reused.
+pub fn uncalibrated_classes() -> usize {
+    100
+}
+
 /// Settings of a KS test (PHYSICS.md §4.2, A9). `Default`: k = [`CALIBRATED_CLASSES`]
 /// classes, α = 0.01.
 #[derive(Debug, Clone, Copy, PartialEq)]

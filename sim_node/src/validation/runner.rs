@@ -88,13 +88,8 @@ pub struct CaseResult {
     pub case_json: String,
     /// Number of KS classes k of the regime tests (results written before k was calibrated
     /// read as 100 and are not reused).
-    #[serde(default = "uncalibrated_ks_classes")]
+    #[serde(default = "crate::diagnostics::ks::uncalibrated_classes")]
     pub ks_classes: usize,
-}
-
-/// The k of result files written before k was calibrated.
-fn uncalibrated_ks_classes() -> usize {
-    100
 }
 
 /// Options of a validation run.

@@ -136,7 +136,7 @@ pub struct RunObservables {
     pub ks_threshold: f64,
     /// Number of KS classes k the statistics were computed with (files written before k was
     /// calibrated read as 100, and are not reused: see `sweep::load_point`).
-    #[serde(default = "uncalibrated_ks_classes")]
+    #[serde(default = "crate::diagnostics::ks::uncalibrated_classes")]
     pub ks_classes: usize,
     /// Central-class density over uniform.
     pub central_density_ratio: f64,
@@ -169,11 +169,6 @@ pub struct RunObservables {
     /// Events processed (collisions, cell crossings, re-predictions; event engine only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub events: Option<u64>,
-}
-
-/// The k of result files written before k was calibrated (PHYSICS.md A9's first guess).
-fn uncalibrated_ks_classes() -> usize {
-    100
 }
 
 impl RunSetup {

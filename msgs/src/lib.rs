@@ -30,6 +30,7 @@ pub mod builtin_interfaces;
 pub mod catalogue;
 pub mod cdr;
 pub mod diagnostic_msgs;
+pub mod dynamic;
 mod error;
 pub mod geometry_msgs;
 pub mod idl;

@@ -5,6 +5,8 @@
 
 use std::path::PathBuf;
 
+pub mod golden;
+
 /// A shipped protocol: its file stem and its TOML text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShippedProtocol {

@@ -20,7 +20,8 @@ pub struct DriveCommand {
     pub frequency_hz: f64,
     /// Phase of the addressed piston(s) relative to the drive clock \[rad\].
     pub phase_rad: f64,
-    /// Duration of the linear ramp to the new state \[s\]; 0 applies it at once.
+    /// Duration of the ramp to the new state \[s\]: 0.001 to 600, or 0 for the shortest ramp
+    /// within the motor envelope (none if nothing changes).
     pub ramp_s: f64,
 }
 

@@ -1,7 +1,13 @@
 //! # sim_node — the SpaceGrains digital twin's simulation side
 //!
 //! * [`engine`]: the soft-sphere granular molecular-dynamics engine (PHYSICS.md §1–2).
+//! * [`event`]: the event-driven hard-sphere engine (real time).
 //! * [`diagnostics`]: the thesis's observables and analytic models (PHYSICS.md §4–5).
+//! * [`instrument`]: the instrument around the engine: drive and its command model, sensors,
+//!   cameras, gravity profiles, science telemetry.
+//! * [`protocol`]: experiment protocols (TOML), checked, with their drive schedule.
+//! * [`run`]: the protocol run's command path (a protocol's own commands, refusals).
+//! * [`record`]: the MCAP recording and the run report.
 //! * [`bus`]: the node on a ROS 2 bus: outputs fanned out to MCAP and transports, drive
 //!   commands from the bus, real-time pacing.
 //! * [`validation`]: validation cases against the thesis, runner and report (PHYSICS.md §6).
@@ -17,5 +23,6 @@ pub mod event;
 pub mod instrument;
 pub mod protocol;
 pub mod record;
+pub mod run;
 pub mod sweep;
 pub mod validation;

@@ -11,14 +11,15 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
+use msgs::spacegrains_msgs::ProtocolEvent;
 use sim_node::bus::{Fanout, Pace, Pacer, PacingState, BUS_CHUNK_S};
 use sim_node::engine::{build_engine, EngineKind, Fidelity};
 use sim_node::instrument::camera::CameraConfig;
-use sim_node::instrument::drive::{DriveCommand, PistonSel};
 use sim_node::instrument::gravity::GravityProfile;
 use sim_node::instrument::twin::{Instrument, InstrumentConfig};
-use sim_node::protocol::{self, Observation, Protocol};
+use sim_node::protocol::{Observation, Protocol};
 use sim_node::record::{McapSink, ProtocolEventOut, RunReport};
+use sim_node::run::describe_command;
 
 mod sim_node_bus;
 mod study;
@@ -34,9 +35,11 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run a protocol (TOML, see docs/protocols.md) and write DIR/<name>.mcap plus a JSON
-    /// report beside it. Exit code 0: every check held; 1: a check failed; 2: bad input
-    /// (nothing ran); 3: the run stopped on an error (the recording is finished up to it);
-    /// 130: interrupted (Ctrl-C; the recording is finished cleanly).
+    /// report beside it. Exit code 0: every check held; 1: a check failed, or the twin refused
+    /// one of the protocol's own commands (the run stops there; the reason is in the summary
+    /// and the report); 2: bad input (nothing ran); 3: the run stopped on an error (the
+    /// recording is finished up to it); 130: interrupted (Ctrl-C; the recording is finished
+    /// cleanly).
     Run {
         /// Protocol file, e.g. recordings/protocols/quick-start.toml.
         protocol: PathBuf,
@@ -66,7 +69,11 @@ enum Command {
         #[command(flatten)]
         rerun: RerunArgs,
     },
-    /// Parse and validate a protocol without running it.
+    /// Validate a protocol as `run` would, without running it: the file, the cell and its
+    /// grain placement, the gravity profile, the recording rates, and every drive command of
+    /// the timeline through the drive's own validation (envelope, ramps, queue). Prints the
+    /// drive commands as the twin will apply them. Exit 0: `run` would start; 2: refused,
+    /// with the line and the field.
     Check {
         /// Protocol file.
         protocol: PathBuf,
@@ -226,13 +233,10 @@ fn parse_engine(s: &str) -> Result<EngineKind, String> {
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
-        Command::Check { protocol } => match Protocol::load(&protocol) {
-            Ok(p) => {
-                println!("{}: ok ({}, {:.3} s simulated)", protocol.display(), p.name(), p.duration_s());
-                0
-            }
+        Command::Check { protocol } => match check(&protocol) {
+            Ok(()) => 0,
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {e:#}");
                 2
             }
         },
@@ -249,6 +253,27 @@ fn main() {
         }
     };
     std::process::exit(code);
+}
+
+/// What `run` does before its first step, without writing anything: the protocol, the
+/// engine configuration, the gravity profile and the engine (its grain placement).
+fn check(path: &std::path::Path) -> Result<()> {
+    let proto = Protocol::load(path)?;
+    let cfg = proto.sim_config(None, None)?;
+    let gravity = gravity_of(&proto)?;
+    gravity.build(cfg.seed).context("[gravity]")?;
+    let kind = proto.engine().kind.unwrap_or(EngineKind::Dem);
+    build_engine(kind, cfg).context("placing the grains")?;
+    println!("{}: ok ({}, {:.3} s simulated)", path.display(), proto.name(), proto.duration_s());
+    for c in &proto.schedule().commands {
+        println!("  {}", describe_command(c));
+    }
+    Ok(())
+}
+
+/// The protocol's `[gravity]` table as a typed profile.
+fn gravity_of(proto: &Protocol) -> Result<GravityProfile> {
+    toml::Value::Table(proto.gravity().clone()).try_into().map_err(|e| anyhow::anyhow!("[gravity]: {e}"))
 }
 
 #[allow(clippy::too_many_arguments)] // one per `run` option group
@@ -276,13 +301,11 @@ fn run(
     let cfg = proto.sim_config(fidelity, seed)?;
     let seed = cfg.seed;
     let fid = if cfg.integration.steps_per_contact >= 100.0 { "paper" } else { "fast" };
-    let gravity: GravityProfile = toml::Value::Table(proto.gravity().clone())
-        .try_into()
-        .map_err(|e| anyhow::anyhow!("[gravity]: {e}"))?;
+    let gravity = gravity_of(&proto)?;
     let g_engine = gravity.build(seed).context("[gravity]")?;
     let g_topic = gravity.build(seed).context("[gravity]")?;
     let rec = proto.recording();
-    let mut icfg = InstrumentConfig::default();
+    let mut icfg = InstrumentConfig { envelope: *proto.motor_envelope(), ..InstrumentConfig::default() };
     if rec.cameras {
         icfg.cameras = Some(CameraConfig {
             width_px: rec.camera_width_px,
@@ -375,8 +398,11 @@ fn run(
     );
     let mut progress = (0u64, 0.0f64);
     let mut pacing = PacingState::default();
+    // The first of the protocol's own commands that the twin refused: the run stops there.
+    let mut refused: Option<String> = None;
     let result: Result<(Instrument, bool), anyhow::Error> = pool.install(|| {
         let mut inst = Instrument::new(engine, icfg, Some((Box::new(g_topic), Box::new(g_engine))), seed)?;
+        inst.start_at_rest();
         let commands = proto.schedule().commands.clone();
         let mut next_cmd = 0;
         // On a bus, chunks end on whole milliseconds of simulated time: the points where the
@@ -392,31 +418,13 @@ fn run(
         let end_step = to_step(duration);
         while inst.engine().step_index() < end_step {
             while next_cmd < commands.len() && to_step(commands[next_cmd].t_s) <= inst.engine().step_index() {
-                let c = &commands[next_cmd];
-                let cmd = DriveCommand {
-                    id: c.id,
-                    piston: match c.piston {
-                        protocol::PistonSel::Bottom => PistonSel::Bottom,
-                        protocol::PistonSel::Top => PistonSel::Top,
-                        protocol::PistonSel::Both => PistonSel::Both,
-                    },
-                    amplitude_m: c.amplitude_m,
-                    frequency_hz: c.frequency_hz,
-                    phase_rad: c.phase_rad,
-                    ramp_s: c.ramp_s,
-                };
-                inst.command(&cmd, &mut sink)?;
-                sink.protocol_event(&ProtocolEventOut {
-                    t_s: inst.time_s(),
-                    kind: 0,
-                    step_index: next_cmd as u32,
-                    step_name: format!("command {}", c.id),
-                    text: format!(
-                        "drive {:?} A = {} m, f = {} Hz, ramp {} s",
-                        c.piston, c.amplitude_m, c.frequency_hz, c.ramp_s
-                    ),
-                })?;
+                let applied =
+                    sim_node::run::apply_scheduled(&proto, &commands[next_cmd], &mut inst, &mut sink)?;
                 next_cmd += 1;
+                if let Err(r) = applied {
+                    refused = Some(r.to_string());
+                    return Ok((inst, false));
+                }
             }
             sim_node::bus::service_commands(&mut inst, &mut sink)?;
             let chunk_end = if on_bus {
@@ -476,7 +484,7 @@ fn run(
     for o in &outcomes {
         let _ = sink.protocol_event(&ProtocolEventOut {
             t_s: simulated,
-            kind: if o.passed { 2 } else { 3 },
+            kind: if o.passed { ProtocolEvent::CHECK_PASSED } else { ProtocolEvent::CHECK_FAILED },
             step_index: 0,
             step_name: o.name.clone(),
             text: format!("measured {}; expected {}", o.measured, o.expected),
@@ -498,7 +506,7 @@ fn run(
             None
         }
     };
-    let passed = error.is_none() && !interrupted && outcomes.iter().all(|o| o.passed);
+    let passed = error.is_none() && refused.is_none() && !interrupted && outcomes.iter().all(|o| o.passed);
     let final_regime = sink
         .mcap
         .science
@@ -521,6 +529,7 @@ fn run(
         messages: sink.mcap.counts.clone(),
         recording: mcap_path.display().to_string(),
         error: error.clone(),
+        refused_command: refused.clone(),
         pacing: (on_bus || pace == Pace::Realtime).then(|| {
             serde_json::json!({
                 "pace": pace.name(),
@@ -584,6 +593,11 @@ fn run(
         );
     }
     println!("report     {}", report_path.display());
+    if let Some(r) = &refused {
+        println!("refused    {r}");
+        eprintln!("error: the run does not follow its protocol: {r}");
+        return Ok(1);
+    }
     if let Some(e) = error {
         eprintln!("error: the run stopped: {e}");
         return Ok(3);

@@ -463,6 +463,10 @@ pub struct RunReport {
     pub recording: String,
     /// Error that stopped the run, if any.
     pub error: Option<String>,
+    /// The first of the protocol's own commands that the twin refused (the run stopped
+    /// there and failed), with the reason.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refused_command: Option<String>,
     /// Pace (`max` or `realtime`) and figures against the wall clock, when on a bus or paced.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pacing: Option<serde_json::Value>,

@@ -817,6 +817,41 @@ fn assert_bad_input(protocol: &Path, must_contain: &[String]) {
     }
     assert!(!out.exists(), "the output folder was created for a bad input: {what}");
     assert!(!stdout.contains("recording"), "a run summary was printed for a bad input: {what}");
+    // `check` refuses whatever `run` refuses, with the same message.
+    let check = Command::new(SIM_NODE).arg("check").arg(protocol).output().unwrap();
+    let check_err = String::from_utf8_lossy(&check.stderr);
+    assert_eq!(check.status.code(), Some(2), "check accepted what run refuses: {what}\ncheck: {check_err}");
+    for s in must_contain {
+        assert!(check_err.contains(s.as_str()), "check's stderr lacks {s:?}: {check_err}");
+    }
+}
+
+#[test]
+fn check_lists_the_commands_as_the_twin_applies_them() {
+    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/protocols/quick-start.toml");
+    let out = Command::new(SIM_NODE).arg("check").arg(&quick).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        stdout.contains("command 1 (timeline[0]): drive both A = 0.005 m, f = 10 Hz, ramp 0.2 s"),
+        "{stdout}"
+    );
+    // ramp_s = 0 (and 1e-300) in the same protocol.
+    let tmp = TempDir::new("check-ramp");
+    let text = std::fs::read_to_string(&quick).unwrap();
+    let zero = tmp.path().join("ramp0.toml");
+    std::fs::write(&zero, text.replace("ramp_s = 0.2", "ramp_s = 0")).unwrap();
+    let out = Command::new(SIM_NODE).arg("check").arg(&zero).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("ramp 0.004 s (ramp_s = 0: the shortest within the motor envelope)"), "{stdout}");
+    let tiny = tmp.path().join("tiny.toml");
+    std::fs::write(&tiny, text.replace("ramp_s = 0.2", "ramp_s = 1e-300")).unwrap();
+    let line = line_of(&tiny, "ramp_s = 1e-300");
+    assert_bad_input(
+        &tiny,
+        &[format!("tiny.toml:{line}:"), "timeline[0].ramp_s".into(), "1e-300 is shorter".into()],
+    );
 }
 
 #[test]
@@ -833,7 +868,7 @@ fn malformed_protocols_exit_2_naming_line_and_field() {
 #[test]
 fn impossible_protocols_are_refused_before_anything_runs() {
     let p = test_protocol("refused-drive-amplitude.toml");
-    let line = line_of(&p, "amplitude_mm = 12");
+    let line = line_of(&p, "amplitude_mm = 8");
     assert_bad_input(
         &p,
         &[

@@ -245,11 +245,18 @@ impl PistonDrive {
     /// A zero-length ramp is a step change of the setting (continuous in position only if
     /// amplitude and phase do not change: callers should ramp).
     pub fn retarget(&mut self, t_s: f64, target: DriveSetting, ramp_s: f64) -> f64 {
+        self.retarget_after(t_s, t_s, target, ramp_s)
+    }
+
+    /// [`PistonDrive::retarget`] at `t_s` whose ramp starts no earlier than `not_before_s`
+    /// (≥ `t_s`): the drive of a piston that must start together with the other one, which has
+    /// a longer queue. Until then the drive does what it did.
+    pub fn retarget_after(&mut self, t_s: f64, not_before_s: f64, target: DriveSetting, ramp_s: f64) -> f64 {
         // Forget segments that were superseded before t_s.
         let active = self.segments.iter().rposition(|s| s.t0_s <= t_s).unwrap_or(0);
         self.segments.drain(..active);
         let last = *self.last();
-        let start = t_s.max(last.end_s());
+        let start = t_s.max(not_before_s).max(last.end_s());
         let (theta, ..) = last.carrier(start);
         let ramp_s = ramp_s.max(0.0);
         let from = if ramp_s == 0.0 { target } else { last.setting_at(start) };

@@ -4,15 +4,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{CellMotion, DriveSetting, Engine, PistonDrive};
+use crate::engine::{CellMotion, DriveSetting, Engine, PistonDrive, SimConfig};
 
-/// Which piston(s) a command addresses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Which piston(s) a command addresses: the drive's, the protocol's and the wire's
+/// (`spacegrains_msgs/DriveCommand.piston`) one type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PistonSel {
-    /// The bottom piston.
+    /// The bottom piston (z < 0; the hot plate of the asymmetric cell).
     Bottom,
-    /// The top piston.
+    /// The top piston (z > 0).
     Top,
     /// Both pistons.
     Both,
@@ -22,11 +23,39 @@ impl PistonSel {
     /// From the wire code of spacegrains_msgs/DriveCommand (0 bottom, 1 top, 2 both).
     pub fn from_code(code: u8) -> Option<Self> {
         match code {
-            0 => Some(PistonSel::Bottom),
-            1 => Some(PistonSel::Top),
-            2 => Some(PistonSel::Both),
+            msgs::spacegrains_msgs::DriveCommand::PISTON_BOTTOM => Some(PistonSel::Bottom),
+            msgs::spacegrains_msgs::DriveCommand::PISTON_TOP => Some(PistonSel::Top),
+            msgs::spacegrains_msgs::DriveCommand::PISTON_BOTH => Some(PistonSel::Both),
             _ => None,
         }
+    }
+
+    /// The wire code: `PISTON_BOTTOM = 0`, `PISTON_TOP = 1`, `PISTON_BOTH = 2`.
+    pub fn icd_code(self) -> u8 {
+        match self {
+            PistonSel::Bottom => msgs::spacegrains_msgs::DriveCommand::PISTON_BOTTOM,
+            PistonSel::Top => msgs::spacegrains_msgs::DriveCommand::PISTON_TOP,
+            PistonSel::Both => msgs::spacegrains_msgs::DriveCommand::PISTON_BOTH,
+        }
+    }
+
+    /// `"both"`, `"bottom"` or `"top"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PistonSel::Both => "both",
+            PistonSel::Bottom => "bottom",
+            PistonSel::Top => "top",
+        }
+    }
+
+    /// Whether the bottom piston is addressed.
+    pub fn has_bottom(self) -> bool {
+        matches!(self, PistonSel::Both | PistonSel::Bottom)
+    }
+
+    /// Whether the top piston is addressed.
+    pub fn has_top(self) -> bool {
+        matches!(self, PistonSel::Both | PistonSel::Top)
     }
 }
 
@@ -96,177 +125,428 @@ impl Default for MotorEnvelope {
     }
 }
 
-fn check_finite(name: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!("{name} is {v}: must be a finite number"))
+/// The shortest ramp the drive takes (s). A command with `ramp_s = 0` is given the shortest
+/// ramp that keeps the motor envelope (see [`validate`]); an explicit ramp shorter than this
+/// is refused: below it the ramp's acceleration cannot be checked (and a ramp of 1e-300 s is
+/// a step of the piston).
+pub const MIN_RAMP_S: f64 = 1e-3;
+
+/// The part of the envelope's peak acceleration that a `ramp_s = 0` command's chosen ramp may
+/// use. The margin keeps a protocol command that `check` accepted at its nominal time inside
+/// the envelope when the run applies it at the nearest engine step (a phase shift of at most
+/// half a time step).
+pub const RAMP_0_ACCELERATION_SHARE: f64 = 0.95;
+
+/// Which field of a command a refusal is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CommandField {
+    /// `piston`.
+    Piston,
+    /// `amplitude_m`.
+    Amplitude,
+    /// `frequency_hz`.
+    Frequency,
+    /// `phase_rad`.
+    Phase,
+    /// `ramp_s` (a ramp too short, too long, or too fast for the envelope).
+    Ramp,
+    /// The queue of ramps is full.
+    Queue,
+}
+
+/// Why a command is refused: the field and the reason (the ack's `reason`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal {
+    /// The field the refusal is about.
+    pub field: CommandField,
+    /// The reason, naming the field and its value (SI units).
+    pub reason: String,
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.reason)
     }
 }
 
-/// Checks a command against the envelope and the geometry of the engine's cell; returns the
-/// bottom and top target settings if it is acceptable, the reason otherwise.
-pub fn validate(
-    cmd: &DriveCommand,
-    engine: &dyn Engine,
-    envelope: &MotorEnvelope,
-) -> Result<(DriveSetting, DriveSetting), String> {
-    check_finite("amplitude_m", cmd.amplitude_m)?;
-    check_finite("frequency_hz", cmd.frequency_hz)?;
-    check_finite("ramp_s", cmd.ramp_s)?;
+fn refuse<T>(field: CommandField, reason: String) -> Result<T, Refusal> {
+    Err(Refusal { field, reason })
+}
+
+/// The cell's fixed geometry that every command is checked against.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellLimits {
+    /// Opposed pistons or the whole box.
+    pub motion: CellMotion,
+    /// Height of the vessel the pistons move in (m).
+    pub vessel_height_m: f64,
+    /// Closest the pistons may come: two grain diameters, 4 R_max (m).
+    pub min_gap_m: f64,
+}
+
+impl CellLimits {
+    /// The limits of a validated engine configuration.
+    pub fn of(cfg: &SimConfig) -> Self {
+        CellLimits {
+            motion: cfg.cell.motion,
+            vessel_height_m: cfg.cell.vessel_height_m,
+            min_gap_m: 4.0 * cfg.max_radius_m(),
+        }
+    }
+}
+
+/// An accepted command, resolved: the new target of each piston it moves (`None`: the piston
+/// goes on as it was), the ramp and when it starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Accepted {
+    /// New target of the bottom piston, if it moves.
+    pub bottom: Option<DriveSetting>,
+    /// New target of the top piston, if it moves.
+    pub top: Option<DriveSetting>,
+    /// The ramp (s): the command's, or for `ramp_s = 0` the shortest within the envelope (0
+    /// when nothing changes).
+    pub ramp_s: f64,
+    /// When the ramp starts (s): now, or when the queued ramps of the moved pistons end.
+    pub start_s: f64,
+}
+
+fn check_finite(field: CommandField, name: &str, v: f64) -> Result<(), Refusal> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        refuse(field, format!("{name} is {v}: must be a finite number"))
+    }
+}
+
+/// A number for a message: plain where it reads well, in exponent form where it is tiny or
+/// huge (1e-300 would otherwise print 300 digits).
+pub fn num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Checks the command's own numbers against the envelope, which needs no drive state: the
+/// first part of [`validate`], which a protocol checks before its own rules.
+pub fn check_numbers(cmd: &DriveCommand, envelope: &MotorEnvelope) -> Result<(), Refusal> {
+    use CommandField as F;
+    check_finite(F::Amplitude, "amplitude_m", cmd.amplitude_m)?;
+    check_finite(F::Frequency, "frequency_hz", cmd.frequency_hz)?;
+    check_finite(F::Ramp, "ramp_s", cmd.ramp_s)?;
     if let Some(p) = cmd.phase_rad {
-        check_finite("phase_rad", p)?;
+        check_finite(F::Phase, "phase_rad", p)?;
     }
     if cmd.amplitude_m < 0.0 {
-        return Err(format!("amplitude_m = {} is negative", cmd.amplitude_m));
+        return refuse(F::Amplitude, format!("amplitude_m = {} is negative", num(cmd.amplitude_m)));
     }
     if cmd.amplitude_m > envelope.max_amplitude_m {
-        return Err(format!(
-            "amplitude_m = {} exceeds the motor envelope ({} m)",
-            cmd.amplitude_m, envelope.max_amplitude_m
-        ));
+        return refuse(
+            F::Amplitude,
+            format!(
+                "amplitude_m = {} exceeds the motor envelope ({} m)",
+                num(cmd.amplitude_m),
+                envelope.max_amplitude_m
+            ),
+        );
     }
     if cmd.frequency_hz < envelope.min_frequency_hz || cmd.frequency_hz > envelope.max_frequency_hz {
-        return Err(format!(
-            "frequency_hz = {} is outside the motor envelope [{}, {}] Hz",
-            cmd.frequency_hz, envelope.min_frequency_hz, envelope.max_frequency_hz
-        ));
+        return refuse(
+            F::Frequency,
+            format!(
+                "frequency_hz = {} is outside the motor envelope [{}, {}] Hz",
+                num(cmd.frequency_hz),
+                envelope.min_frequency_hz,
+                envelope.max_frequency_hz
+            ),
+        );
     }
     if cmd.ramp_s < 0.0 || cmd.ramp_s > envelope.max_ramp_s {
-        return Err(format!("ramp_s = {} is outside [0, {}] s", cmd.ramp_s, envelope.max_ramp_s));
+        return refuse(
+            F::Ramp,
+            format!("ramp_s = {} is outside [0, {}] s", num(cmd.ramp_s), envelope.max_ramp_s),
+        );
+    }
+    if cmd.ramp_s > 0.0 && cmd.ramp_s < MIN_RAMP_S {
+        return refuse(
+            F::Ramp,
+            format!(
+                "ramp_s = {} is shorter than the drive's shortest ramp ({MIN_RAMP_S} s): give 0 for the \
+                 shortest ramp within the motor envelope, or at least {MIN_RAMP_S} s",
+                num(cmd.ramp_s)
+            ),
+        );
     }
     let w = 2.0 * std::f64::consts::PI * cmd.frequency_hz;
     let peak = cmd.amplitude_m * w * w;
     if peak > envelope.max_acceleration_mps2 {
-        return Err(format!(
-            "amplitude_m = {} at frequency_hz = {}: peak acceleration A(2πf)² = {peak:.1} m/s² \
-             exceeds the motor envelope ({} m/s²)",
-            cmd.amplitude_m, cmd.frequency_hz, envelope.max_acceleration_mps2
-        ));
+        return refuse(
+            F::Amplitude,
+            format!(
+                "amplitude_m = {} at frequency_hz = {}: peak acceleration A(2πf)² = {peak:.1} m/s² \
+                 exceeds the motor envelope ({} m/s²)",
+                cmd.amplitude_m, cmd.frequency_hz, envelope.max_acceleration_mps2
+            ),
+        );
     }
-    let cfg = engine.config();
-    let pending = engine.walls().bottom.pending_ramps(engine.time_s());
-    if pending >= MAX_PENDING_RAMPS {
-        return Err(format!(
-            "{pending} ramps are already queued (the last ends at t = {:.3} s): wait for them",
-            engine.walls().bottom.settled_at_s()
-        ));
+    Ok(())
+}
+
+/// Checks a command against the envelope, the queue and the geometry of the cell, with the
+/// drives as they are at `t_s`; returns what to apply ([`execute`]) or why it is refused.
+///
+/// The rule for the ramp (docs/ICD.md "Commands accepted by the twin"): the piston never
+/// steps. `ramp_s = 0` asks for the shortest ramp: none if the command changes nothing, else
+/// the shortest whole number of milliseconds (at least [`MIN_RAMP_S`]) whose peak |z''| stays
+/// within [`RAMP_0_ACCELERATION_SHARE`] of the envelope. An explicit ramp is taken as given if
+/// its peak |z''| stays within the envelope.
+///
+/// A command moves the pistons it addresses, and both when it changes the (common)
+/// frequency; a piston it does not move goes on as it was. It queues behind the running or
+/// queued ramps of the pistons it moves, at most [`MAX_PENDING_RAMPS`] of them.
+pub fn validate(
+    cmd: &DriveCommand,
+    limits: &CellLimits,
+    bottom: &PistonDrive,
+    top: &PistonDrive,
+    t_s: f64,
+    envelope: &MotorEnvelope,
+) -> Result<Accepted, Refusal> {
+    use CommandField as F;
+    check_numbers(cmd, envelope)?;
+    if limits.motion == CellMotion::WholeBox && cmd.piston != PistonSel::Both {
+        return refuse(F::Piston, "the whole-box cell moves as one: address piston 'both'".into());
     }
-    if cfg.cell.motion == CellMotion::WholeBox && cmd.piston != PistonSel::Both {
-        return Err("the whole-box cell moves as one: address piston 'both'".into());
-    }
-    let walls = engine.walls();
-    // A command queues behind a running ramp: it starts from the drive's final target.
-    let now_b = walls.bottom.target();
-    let now_t = walls.top.target();
+    // A command starts from each drive's final target (behind its queued ramps).
+    let (now_b, now_t) = (bottom.target(), top.target());
     let new = |cur: DriveSetting, addressed: bool| DriveSetting {
         amplitude_m: if addressed { cmd.amplitude_m } else { cur.amplitude_m },
         frequency_hz: cmd.frequency_hz,
         phase_rad: if addressed { cmd.phase_rad.unwrap_or(cur.phase_rad) } else { cur.phase_rad },
     };
-    let tb = new(now_b, cmd.piston != PistonSel::Top);
-    let tt = new(now_t, cmd.piston != PistonSel::Bottom);
-    // The frequency is common: a piston the command does not address runs at it too.
-    for (name, s) in [("bottom", tb), ("top", tt)] {
-        let peak = s.amplitude_m * w * w;
-        if peak > envelope.max_acceleration_mps2 {
-            return Err(format!(
-                "frequency_hz = {} drives the {name} piston (A = {} m) at a peak acceleration \
-                 A(2πf)² = {peak:.1} m/s², beyond the motor envelope ({} m/s²)",
-                cmd.frequency_hz, s.amplitude_m, envelope.max_acceleration_mps2
-            ));
-        }
+    let tb = new(now_b, cmd.piston.has_bottom());
+    let tt = new(now_t, cmd.piston.has_top());
+    let frequency_changes = cmd.frequency_hz != now_b.frequency_hz || cmd.frequency_hz != now_t.frequency_hz;
+    let moves_b = cmd.piston.has_bottom() || frequency_changes;
+    let moves_t = cmd.piston.has_top() || frequency_changes;
+    let moved: Vec<(&str, &PistonDrive, DriveSetting)> =
+        [(moves_b, "bottom", bottom, tb), (moves_t, "top", top, tt)]
+            .into_iter()
+            .filter_map(|(m, name, d, to)| m.then_some((name, d, to)))
+            .collect();
+    let pending = moved.iter().map(|(_, d, _)| d.pending_ramps(t_s)).max().unwrap_or(0);
+    if pending >= MAX_PENDING_RAMPS {
+        let last = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
+        return refuse(
+            F::Queue,
+            format!("{pending} ramps are already queued (the last ends at t = {last:.3} s): wait for them"),
+        );
     }
-    // The ramp itself must stay inside the envelope: a short ramp (or none) that changes the
-    // setting would jerk, or step, the piston.
-    let t = engine.time_s();
-    for (name, drive, to) in [("bottom", &walls.bottom, tb), ("top", &walls.top, tt)] {
-        let peak = ramp_peak_acceleration_mps2(drive, t, to, cmd.ramp_s);
-        if peak > envelope.max_acceleration_mps2 {
-            return Err(if peak.is_finite() {
-                format!(
-                    "ramp_s = {}: ramping the {name} piston this fast needs {peak:.1} m/s², beyond \
-                     the motor envelope ({} m/s²): ramp more slowly",
-                    cmd.ramp_s, envelope.max_acceleration_mps2
-                )
-            } else {
-                format!(
-                    "ramp_s = {}: the {name} piston's setting would change without a ramp, a step \
-                     of the piston: give ramp_s > 0",
-                    cmd.ramp_s
-                )
-            });
-        }
+    check_common_frequency(cmd, envelope, &[("bottom", tb), ("top", tt)])?;
+    let start_s = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
+    let ramp_s = resolve_ramp(cmd.ramp_s, &moved, t_s, start_s, envelope)?;
+    if limits.motion == CellMotion::OpposedPistons {
+        check_geometry(cmd, limits, bottom, top, tb, tt)?;
     }
-    if cfg.cell.motion == CellMotion::OpposedPistons {
-        // During the ramp each amplitude stays between its start and end values; require the
-        // worst case, whatever the phases: the pistons never leave the vessel and never come
-        // closer than two grain diameters.
-        let ab = walls.bottom.max_excursion_m().max(tb.amplitude_m);
-        let at = walls.top.max_excursion_m().max(tt.amplitude_m);
-        let half_h = cfg.cell.vessel_height_m / 2.0;
-        let (rest_b, rest_t) = (walls.bottom.rest_m(), walls.top.rest_m());
-        if rest_b - ab < -half_h - 1e-12 {
-            return Err(format!(
-                "amplitude_m = {}: the bottom piston would leave the cell: z = {:.4} m < {:.4} m",
-                cmd.amplitude_m,
-                rest_b - ab,
-                -half_h
-            ));
-        }
-        if rest_t + at > half_h + 1e-12 {
-            return Err(format!(
-                "amplitude_m = {}: the top piston would leave the cell: z = {:.4} m > {half_h:.4} m",
-                cmd.amplitude_m,
-                rest_t + at
-            ));
-        }
-        let min_gap = (rest_t - rest_b) - ab - at;
-        let need = 4.0 * cfg.max_radius_m();
-        if min_gap < need {
-            return Err(format!(
-                "amplitude_m = {}: the pistons could come within {min_gap:.4} m of each other \
-                 (need ≥ {need:.4} m)",
-                cmd.amplitude_m
-            ));
-        }
-    }
-    Ok((tb, tt))
+    Ok(Accepted { bottom: moves_b.then_some(tb), top: moves_t.then_some(tt), ramp_s, start_s })
 }
 
-/// Largest |z''| of `drive` over the ramp to `to` that a command at `t_s` would start
-/// (sampled at 2049 points of the ramp; the steady part after it is checked separately).
-/// Infinite for a zero-length ramp that changes the setting: a step of the piston.
-fn ramp_peak_acceleration_mps2(drive: &PistonDrive, t_s: f64, to: DriveSetting, ramp_s: f64) -> f64 {
-    if ramp_s <= 0.0 {
-        return if drive.target() == to { 0.0 } else { f64::INFINITY };
+/// The frequency is common: a piston the command does not address runs at it too.
+fn check_common_frequency(
+    cmd: &DriveCommand,
+    envelope: &MotorEnvelope,
+    targets: &[(&str, DriveSetting)],
+) -> Result<(), Refusal> {
+    let w = 2.0 * std::f64::consts::PI * cmd.frequency_hz;
+    for (name, s) in targets {
+        let peak = s.amplitude_m * w * w;
+        if peak > envelope.max_acceleration_mps2 {
+            return refuse(
+                CommandField::Frequency,
+                format!(
+                    "frequency_hz = {} drives the {name} piston (A = {} m) at a peak acceleration \
+                     A(2πf)² = {peak:.1} m/s², beyond the motor envelope ({} m/s²)",
+                    cmd.frequency_hz, s.amplitude_m, envelope.max_acceleration_mps2
+                ),
+            );
+        }
     }
+    Ok(())
+}
+
+/// The ramp a command gets (see [`validate`]): the explicit one if the moved pistons stay in
+/// the envelope over it, for 0 the shortest that does.
+fn resolve_ramp(
+    ramp_s: f64,
+    moved: &[(&str, &PistonDrive, DriveSetting)],
+    t_s: f64,
+    start_s: f64,
+    envelope: &MotorEnvelope,
+) -> Result<f64, Refusal> {
+    let worst = |ramp: f64| {
+        moved
+            .iter()
+            .map(|(name, d, to)| (*name, ramp_peak_acceleration_mps2(d, t_s, start_s, *to, ramp)))
+            .fold(("", 0.0_f64), |w, p| if p.1 > w.1 { p } else { w })
+    };
+    if ramp_s > 0.0 {
+        let (name, peak) = worst(ramp_s);
+        if peak > envelope.max_acceleration_mps2 {
+            return refuse(
+                CommandField::Ramp,
+                format!(
+                    "ramp_s = {ramp_s}: ramping the {name} piston this fast needs {peak:.1} m/s², beyond \
+                     the motor envelope ({} m/s²): ramp more slowly",
+                    envelope.max_acceleration_mps2
+                ),
+            );
+        }
+        return Ok(ramp_s);
+    }
+    if moved.iter().all(|(_, d, to)| d.target() == *to) {
+        return Ok(0.0);
+    }
+    let limit = RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2;
+    let fits = |ms: u64| worst(ms as f64 * MIN_RAMP_S).1 <= limit;
+    // Whole milliseconds: double until a ramp fits, then bisect between the last that did not
+    // and the first that did.
+    let max_ms = (envelope.max_ramp_s / MIN_RAMP_S).floor() as u64;
+    let mut hi = 1_u64;
+    while !fits(hi) {
+        if hi >= max_ms {
+            return refuse(
+                CommandField::Ramp,
+                format!(
+                    "ramp_s = 0: no ramp up to {} s keeps this change within the motor envelope ({} m/s²)",
+                    envelope.max_ramp_s, envelope.max_acceleration_mps2
+                ),
+            );
+        }
+        hi = (hi * 2).min(max_ms);
+    }
+    let mut lo = hi / 2; // does not fit (or is 0)
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if fits(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(hi as f64 * MIN_RAMP_S)
+}
+
+/// During a ramp each amplitude stays between its start and end values; require the worst
+/// case, whatever the phases: the pistons never leave the vessel and never come closer than
+/// two grain diameters.
+fn check_geometry(
+    cmd: &DriveCommand,
+    limits: &CellLimits,
+    bottom: &PistonDrive,
+    top: &PistonDrive,
+    tb: DriveSetting,
+    tt: DriveSetting,
+) -> Result<(), Refusal> {
+    let ab = bottom.max_excursion_m().max(tb.amplitude_m);
+    let at = top.max_excursion_m().max(tt.amplitude_m);
+    let half_h = limits.vessel_height_m / 2.0;
+    let (rest_b, rest_t) = (bottom.rest_m(), top.rest_m());
+    let a = cmd.amplitude_m;
+    if rest_b - ab < -half_h - 1e-12 {
+        return refuse(
+            CommandField::Amplitude,
+            format!(
+                "amplitude_m = {a}: the bottom piston would leave the cell: z = {:.4} m < {:.4} m",
+                rest_b - ab,
+                -half_h
+            ),
+        );
+    }
+    if rest_t + at > half_h + 1e-12 {
+        return refuse(
+            CommandField::Amplitude,
+            format!(
+                "amplitude_m = {a}: the top piston would leave the cell: z = {:.4} m > {half_h:.4} m",
+                rest_t + at
+            ),
+        );
+    }
+    let min_gap = (rest_t - rest_b) - ab - at;
+    if min_gap < limits.min_gap_m {
+        return refuse(
+            CommandField::Amplitude,
+            format!(
+                "amplitude_m = {a}: the pistons could come within {min_gap:.4} m of each other \
+                 (need ≥ {:.4} m)",
+                limits.min_gap_m
+            ),
+        );
+    }
+    Ok(())
+}
+
+/// Largest |z''| of `drive` over the ramp to `to` of a command at `t_s` that starts at
+/// `start_s` (sampled at 2049 points of the ramp; the steady part after it is checked
+/// separately).
+fn ramp_peak_acceleration_mps2(
+    drive: &PistonDrive,
+    t_s: f64,
+    start_s: f64,
+    to: DriveSetting,
+    ramp_s: f64,
+) -> f64 {
+    debug_assert!(ramp_s > 0.0, "a ramp of {ramp_s} s is not sampled");
     let mut d = drive.clone();
-    let start = d.retarget(t_s, to, ramp_s);
+    let start = d.retarget_after(t_s, start_s, to, ramp_s);
     const SAMPLES: u32 = 2048;
     (0..=SAMPLES)
         .map(|k| d.kinematics(start + ramp_s * f64::from(k) / f64::from(SAMPLES)).a_mps2.abs())
         .fold(0.0, f64::max)
 }
 
+/// Applies an accepted command to the drives it moves, at `t_s` (the time it was validated).
+pub fn execute(a: &Accepted, t_s: f64, bottom: &mut PistonDrive, top: &mut PistonDrive) {
+    if let Some(to) = a.bottom {
+        bottom.retarget_after(t_s, a.start_s, to, a.ramp_s);
+    }
+    if let Some(to) = a.top {
+        top.retarget_after(t_s, a.start_s, to, a.ramp_s);
+    }
+}
+
+/// Sets both drives of a freshly built engine at rest (amplitude 0, the preset's frequency
+/// and phases) from t = 0: a protocol run starts with the pistons still, without a command.
+/// The engine's configuration keeps the preset's nominal drive (it sets k_n).
+pub fn start_at_rest(engine: &mut dyn Engine) {
+    debug_assert_eq!(engine.step_index(), 0, "the drives are set at rest before the first step");
+    let walls = engine.walls_mut();
+    for d in [&mut walls.bottom, &mut walls.top] {
+        *d = PistonDrive::new(d.rest_m(), DriveSetting { amplitude_m: 0.0, ..d.target() });
+    }
+}
+
+/// Validates a command against the engine's cell and drives now.
+pub fn validate_on(
+    cmd: &DriveCommand,
+    engine: &dyn Engine,
+    envelope: &MotorEnvelope,
+) -> Result<Accepted, Refusal> {
+    let walls = engine.walls();
+    validate(cmd, &CellLimits::of(engine.config()), &walls.bottom, &walls.top, engine.time_s(), envelope)
+}
+
 /// Validates and applies a command at the engine's current time (or, behind a running ramp,
 /// when that ramp ends: the ack's `effective_t_s`); always returns the ack.
 pub fn apply(cmd: &DriveCommand, engine: &mut dyn Engine, envelope: &MotorEnvelope) -> CommandAck {
     let t = engine.time_s();
-    match validate(cmd, engine, envelope) {
-        Ok((tb, tt)) => {
+    match validate_on(cmd, engine, envelope) {
+        Ok(a) => {
             let walls = engine.walls_mut();
-            let start_b = walls.bottom.retarget(t, tb, cmd.ramp_s);
-            let start_t = walls.top.retarget(t, tt, cmd.ramp_s);
-            // Both drives always move together, so their queues end at the same time.
-            CommandAck {
-                id: cmd.id,
-                accepted: true,
-                reason: String::new(),
-                effective_t_s: start_b.max(start_t),
-            }
+            execute(&a, t, &mut walls.bottom, &mut walls.top);
+            CommandAck { id: cmd.id, accepted: true, reason: String::new(), effective_t_s: a.start_s }
         }
-        Err(reason) => CommandAck { id: cmd.id, accepted: false, reason, effective_t_s: t },
+        Err(r) => CommandAck { id: cmd.id, accepted: false, reason: r.reason, effective_t_s: t },
     }
 }
 
@@ -390,21 +670,75 @@ mod tests {
         assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 601.0), "ramp_s");
         // 5 mm at 45 Hz: Aω² = 0.005·(2π·45)² = 399.7 m/s² is inside; 5 mm at 46 Hz (417.7) is not.
         assert_rejected(&mut e, &env, cmd(both, 0.005, 46.0, None, 1.0), "amplitude_m");
-        assert!(validate(&cmd(both, 0.005, 45.0, None, 1.0), &e, &env).is_ok());
+        assert!(validate_on(&cmd(both, 0.005, 45.0, None, 1.0), &e, &env).is_ok());
+        Ok(())
+    }
+
+    /// Largest |z''| of a drive over [t0, t1] (sampled every 10 µs).
+    fn peak_acceleration_mps2(d: &PistonDrive, t0: f64, t1: f64) -> f64 {
+        let n = ((t1 - t0) / 1e-5).ceil() as u32;
+        (0..=n)
+            .map(|k| d.kinematics(t0 + (t1 - t0) * f64::from(k) / f64::from(n)).a_mps2.abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn ramp_0_is_the_shortest_ramp_within_the_envelope_never_a_step() -> TestResult {
+        // Set S runs at A = 5 mm, f = 10 Hz. `ramp_s = 0` with a new amplitude is not a step:
+        // the drive takes the shortest whole-millisecond ramp whose peak |z''| stays within 95 %
+        // of the envelope, so the piston stays C² and inside the envelope.
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let both = PistonSel::Both;
+        let t = e.time_s();
+        let z_before = e.walls().bottom.kinematics(t);
+        let a = validate_on(&cmd(both, 0.0, 10.0, None, 0.0), &e, &env).unwrap_or_else(|r| panic!("{r}"));
+        let ms = a.ramp_s * 1e3;
+        assert!(a.ramp_s >= MIN_RAMP_S && (ms - ms.round()).abs() < 1e-9, "{a:?}");
+        // One millisecond less would need more than 95 % of the envelope.
+        let shorter = cmd(both, 0.0, 10.0, None, a.ramp_s - MIN_RAMP_S);
+        if shorter.ramp_s >= MIN_RAMP_S {
+            let walls = e.walls();
+            let mut b = walls.bottom.clone();
+            b.retarget(t, DriveSetting { amplitude_m: 0.0, ..b.target() }, shorter.ramp_s);
+            let mut tp = walls.top.clone();
+            tp.retarget(t, DriveSetting { amplitude_m: 0.0, ..tp.target() }, shorter.ramp_s);
+            let worst = peak_acceleration_mps2(&b, t, t + shorter.ramp_s).max(peak_acceleration_mps2(
+                &tp,
+                t,
+                t + shorter.ramp_s,
+            ));
+            assert!(worst > 0.9 * env.max_acceleration_mps2, "{} ms was enough: {worst} m/s²", ms - 1.0);
+        }
+        let ack = apply(&cmd(both, 0.0, 10.0, None, 0.0), &mut e, &env);
+        assert!(ack.accepted && ack.effective_t_s == t, "{ack:?}");
+        let w = e.walls();
+        // Continuous in z and v at the start, inside the envelope over the ramp, at rest after.
+        let z_after = w.bottom.kinematics(t);
+        assert!((z_after.z_m - z_before.z_m).abs() < 1e-15 && (z_after.v_mps - z_before.v_mps).abs() < 1e-12);
+        let peak = peak_acceleration_mps2(&w.bottom, t, t + a.ramp_s).max(peak_acceleration_mps2(
+            &w.top,
+            t,
+            t + a.ramp_s,
+        ));
+        assert!(peak <= env.max_acceleration_mps2, "{peak} m/s²");
+        let end = w.bottom.kinematics(t + a.ramp_s + 1e-9);
+        assert!(end.v_mps.abs() < 1e-9 && (end.z_m - w.bottom.rest_m()).abs() < 1e-12, "{end:?}");
+        // The same setting again with ramp 0 changes nothing and takes no time.
+        let again = validate_on(&cmd(both, 0.0, 10.0, None, 0.0), &e, &env).unwrap_or_else(|r| panic!("{r}"));
+        assert_eq!(again.ramp_s, 0.0);
         Ok(())
     }
 
     #[test]
     fn steps_and_too_fast_ramps_are_rejected_and_queues_are_bounded() -> TestResult {
-        // Set S runs at A = 5 mm, f = 10 Hz. Without a ramp, a new amplitude is a step of the
-        // piston (up to 1 mm here): rejected. The same setting again with ramp 0 changes nothing
-        // and is accepted.
         let mut e = set_s_engine()?;
         let env = MotorEnvelope::default();
         let both = PistonSel::Both;
-        assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 0.0), "ramp_s");
-        assert_rejected(&mut e, &env, cmd(both, 0.005, 12.0, None, 0.0), "ramp_s");
-        assert!(validate(&cmd(both, 0.005, 10.0, None, 0.0), &e, &env).is_ok());
+        // Below the shortest ramp: a 1e-300 s ramp is a step of the piston, refused.
+        assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 1e-300), "ramp_s");
+        assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 0.0009), "ramp_s");
+        assert!(validate_on(&cmd(both, 0.005, 10.0, None, 0.0), &e, &env).is_ok());
         // 5 → 10 mm in 2 ms: z'' = A'' sin Θ + 2A'Θ' cos Θ + …, with |A'| up to 15/8·ΔA/T =
         // 4.7 m/s and |A''| up to 10/√3·ΔA/T² = 7.2e3 m/s²; Θ moves by only 0.13 rad, so one of
         // the two terms dominates somewhere on the ramp and the peak exceeds ≈ 550 m/s² > 400
@@ -412,7 +746,7 @@ mod tests {
         assert_rejected(&mut e, &env, cmd(both, 0.010, 10.0, None, 0.002), "ramp_s");
         let ack = apply(&cmd(both, 0.010, 10.0, None, 0.002), &mut e, &env);
         assert!(ack.reason.contains("m/s²") && ack.reason.contains("ramp more slowly"), "{ack:?}");
-        assert!(validate(&cmd(both, 0.010, 10.0, None, 0.5), &e, &env).is_ok());
+        assert!(validate_on(&cmd(both, 0.010, 10.0, None, 0.5), &e, &env).is_ok());
         // Ramps queue behind each other, at most MAX_PENDING_RAMPS of them.
         for k in 0..MAX_PENDING_RAMPS {
             let a = if k % 2 == 0 { 0.004 } else { 0.005 };
@@ -420,6 +754,33 @@ mod tests {
             assert!(ack.accepted, "ramp {k}: {ack:?}");
         }
         assert_rejected(&mut e, &env, cmd(both, 0.004, 10.0, None, 0.1), "queued");
+        let r = validate_on(&cmd(both, 0.004, 10.0, None, 0.1), &e, &env);
+        assert!(matches!(r, Err(Refusal { field: CommandField::Queue, .. })), "{r:?}");
+        Ok(())
+    }
+
+    #[test]
+    fn a_command_moves_only_the_pistons_it_addresses_unless_the_frequency_changes() -> TestResult {
+        // Bottom to 4 mm over 0.3 s, then top to 3 mm over 0.2 s at the same instant: the top
+        // does not queue behind the bottom's ramp (both start now). A frequency change moves
+        // both, and starts when both are free.
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let t = e.time_s();
+        let top_before = e.walls().top.clone();
+        let a = apply(&cmd(PistonSel::Bottom, 0.004, 10.0, None, 0.3), &mut e, &env);
+        assert!(a.accepted && a.effective_t_s == t, "{a:?}");
+        assert_eq!(&e.walls().top, &top_before, "the top piston was not addressed");
+        let b = apply(&cmd(PistonSel::Top, 0.003, 10.0, None, 0.2), &mut e, &env);
+        assert!(b.accepted && b.effective_t_s == t, "{b:?}");
+        let c = apply(&cmd(PistonSel::Top, 0.003, 12.0, None, 0.1), &mut e, &env);
+        assert!(c.accepted && (c.effective_t_s - (t + 0.3)).abs() < 1e-12, "{c:?}");
+        let w = e.walls();
+        assert_eq!((w.bottom.target().frequency_hz, w.top.target().frequency_hz), (12.0, 12.0));
+        // Both frequency ramps start together: the common frequency stays common.
+        for dt in [0.31, 0.35, 0.39, 0.5] {
+            assert_eq!(w.bottom.setting_at(t + dt).frequency_hz, w.top.setting_at(t + dt).frequency_hz);
+        }
         Ok(())
     }
 
@@ -431,7 +792,7 @@ mod tests {
         let env = MotorEnvelope::default();
         assert_rejected(&mut e, &env, cmd(PistonSel::Bottom, 0.001, 60.0, None, 1.0), "frequency_hz");
         assert_rejected(&mut e, &env, cmd(PistonSel::Top, 0.001, 60.0, None, 1.0), "frequency_hz");
-        assert!(validate(&cmd(PistonSel::Both, 0.001, 60.0, None, 1.0), &e, &env).is_ok());
+        assert!(validate_on(&cmd(PistonSel::Both, 0.001, 60.0, None, 1.0), &e, &env).is_ok());
         Ok(())
     }
 
@@ -447,7 +808,7 @@ mod tests {
         assert_rejected(&mut e, &wide, cmd(PistonSel::Both, 0.0101, 10.0, None, 1.0), "amplitude_m");
         let ack = apply(&cmd(PistonSel::Top, 0.0101, 10.0, None, 1.0), &mut e, &wide);
         assert!(ack.reason.contains("top piston would leave"), "{ack:?}");
-        assert!(validate(&cmd(PistonSel::Both, 0.010, 10.0, None, 1.0), &e, &wide).is_ok());
+        assert!(validate_on(&cmd(PistonSel::Both, 0.010, 10.0, None, 1.0), &e, &wide).is_ok());
         // The same cell with L = 20 mm and A = 2 mm (rests ∓10 mm): both at 9.5 mm keep the
         // pistons in the vessel (|z| ≤ 19.5 mm) but let them come within L − 2A = 1 mm < 4R = 2 mm.
         let mut cfg = CellPreset::set_s(100).config();
@@ -462,7 +823,7 @@ mod tests {
         let ack = apply(&cmd(PistonSel::Both, 0.0095, 10.0, None, 1.0), &mut e, &env);
         assert!(ack.reason.contains("come within"), "{ack:?}");
         // 8.9 mm each: min gap 20 − 17.8 = 2.2 mm ≥ 2 mm, accepted.
-        assert!(validate(&cmd(PistonSel::Both, 0.0089, 10.0, None, 1.0), &e, &env).is_ok());
+        assert!(validate_on(&cmd(PistonSel::Both, 0.0089, 10.0, None, 1.0), &e, &env).is_ok());
         Ok(())
     }
 

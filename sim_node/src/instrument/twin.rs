@@ -562,6 +562,12 @@ impl Instrument {
         self.engine.time_s()
     }
 
+    /// Sets both drives at rest from t = 0 (see [`drive::start_at_rest`]): the start of a
+    /// protocol run. Call before the first step.
+    pub fn start_at_rest(&mut self) {
+        drive::start_at_rest(&mut *self.engine);
+    }
+
     /// Applies a telecommand now and returns its acknowledgement (also emitted to `sink`).
     pub fn command(
         &mut self,

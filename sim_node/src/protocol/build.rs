@@ -19,6 +19,7 @@ use crate::engine::contact::ContactTable;
 use crate::engine::{
     BidisperseSetup, CellPreset, ConfigError, EngineKind, Fidelity, Integrator, SimConfig, WallId,
 };
+use crate::instrument::drive::MotorEnvelope;
 
 /// Gravity profile names accepted in `[gravity] profile` (the table itself is checked by
 /// the gravity module).
@@ -185,7 +186,8 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         .enumerate()
         .map(|(i, s)| build_step(o, i, s))
         .collect::<R<Vec<TimelineStep>>>()?;
-    let schedule: Schedule = schedule::expand(&timeline, &cfg).map_err(|f| {
+    let envelope = MotorEnvelope::default();
+    let schedule: Schedule = schedule::expand(&timeline, &cfg, &envelope).map_err(|f| {
         let path = format!("timeline[{}].{}", f.step, f.field);
         o.refused(o.present(&path), f.message)
     })?;
@@ -231,6 +233,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         timeline,
         checks,
         schedule,
+        envelope,
         origin,
     })
 }

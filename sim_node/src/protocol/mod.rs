@@ -56,6 +56,7 @@ pub use types::{
 };
 
 use crate::engine::{CellPreset, Fidelity, SimConfig};
+use crate::instrument::drive::MotorEnvelope;
 use build::Origin;
 use spans::guess_field_at_line;
 
@@ -75,6 +76,7 @@ pub struct Protocol {
     timeline: Vec<TimelineStep>,
     checks: Vec<Check>,
     schedule: Schedule,
+    envelope: MotorEnvelope,
     origin: Origin,
 }
 
@@ -116,7 +118,8 @@ impl Protocol {
     /// The engine configuration: the preset at its nominal drive, with the protocol's
     /// material, integrator and damping calibration, at `fidelity_override` (else the
     /// protocol's fidelity) and `seed_override` (else the protocol's seed), validated.
-    /// Apply [`Protocol::schedule`] from its first command (t = 0: pistons at rest).
+    /// The run sets the drives at rest ([`start_at_rest`](crate::instrument::drive::start_at_rest))
+    /// and applies [`Protocol::schedule`].
     pub fn sim_config(
         &self,
         fidelity_override: Option<Fidelity>,
@@ -135,9 +138,16 @@ impl Protocol {
         Ok(cfg)
     }
 
-    /// The timeline expanded to drive commands (already checked against the geometry).
+    /// The timeline expanded to drive commands (already checked against the geometry and
+    /// validated by the drive, with [`Protocol::motor_envelope`]).
     pub fn schedule(&self) -> &Schedule {
         &self.schedule
+    }
+
+    /// The motor envelope the schedule was validated against: the one the run's drive must
+    /// use, so that the run accepts every command `check` accepted.
+    pub fn motor_envelope(&self) -> &MotorEnvelope {
+        &self.envelope
     }
 
     /// Evaluates the protocol's checks on `observations`.

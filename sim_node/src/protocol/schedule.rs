@@ -1,18 +1,27 @@
 //! The timeline as a time-ordered list of drive commands, and the geometry rule every
 //! command must keep over its whole ramp (PHYSICS.md §2.3: L + 2A within the vessel; the
 //! pistons never closer than two grain diameters, 4 R_max, as
-//! [`SimConfig::validate`](crate::engine::SimConfig::validate) requires of the preset).
+//! [`SimConfig::validate`](crate::engine::SimConfig::validate) requires of the preset). The
+//! gap rule is the drive's: it holds whatever the phases (L − A_bottom − A_top ≥ 4 R_max, with
+//! each A the largest the ramp passes through), so pistons in phase get no more room.
 //!
-//! The pistons start at rest: the schedule's first command (id 0, at t = 0, from no
-//! timeline step) sets both amplitudes to 0 at the preset's frequency and phases. The
-//! engine's [`SimConfig`] keeps the preset's *nominal* drive, which sets k_n (the overlap
-//! rule's 2Aω) and, for the whole-box Falcon cell, the neighbour grid's sweep.
+//! The pistons start at rest (amplitude 0 at the preset's frequency and phases; the run sets
+//! them so with [`start_at_rest`](crate::instrument::drive::start_at_rest), no command
+//! needed). The engine's [`SimConfig`] keeps the preset's *nominal* drive, which sets k_n
+//! (the overlap rule's 2Aω) and, for the whole-box Falcon cell, the neighbour grid's sweep.
+//!
+//! Every command is also validated by the drive itself ([`drive::validate`]) against a model
+//! of the two drives that follows the timeline exactly as the run's drives will: the motor
+//! envelope, the shortest and longest ramp, the queue of ramps. What the run would refuse, the
+//! schedule refuses first, naming the step and the field. A `ramp_s = 0` step gets the ramp
+//! the drive gives it (the shortest within the envelope), and the schedule carries that ramp.
 
 use serde::{Deserialize, Serialize};
 
 use super::types::{PistonSel, StepAction, TimelineStep};
 use crate::engine::contact::reference_speed_mps;
 use crate::engine::{CellMotion, DriveSetting, PistonDrive, SimConfig};
+use crate::instrument::drive::{self, CellLimits, CommandField, DriveCommand, MotorEnvelope};
 
 /// A drive command drawn from a drive plan (timeline) at simulated time `t_s`; fields as
 /// the ICD's `DriveCommand`, SI units.
@@ -28,12 +37,15 @@ pub struct ScheduledCommand {
     pub frequency_hz: f64,
     /// Target phase of the addressed piston(s) (rad); `None` keeps the current phase.
     pub phase_rad: Option<f64>,
-    /// Ramp duration (s); 0 = at once.
+    /// Ramp duration (s), as the drive takes it: the step's `ramp_s`, or for `ramp_s = 0`
+    /// the shortest ramp within the motor envelope (0 if the command changes nothing).
     pub ramp_s: f64,
-    /// Command id (0 is the implicit "at rest" command at t = 0; then 1, 2, … in order).
+    /// The step's `ramp_s` as written (s).
+    pub requested_ramp_s: f64,
+    /// Command id: 1, 2, … in order.
     pub id: u32,
-    /// Zero-based index of the timeline step that issued it (`None` for id 0).
-    pub step_index: Option<usize>,
+    /// Zero-based index of the timeline step that issued it.
+    pub step_index: usize,
 }
 
 /// When a timeline step starts and ends (equal for commands; a wait lasts its duration).
@@ -65,9 +77,6 @@ pub struct Schedule {
 /// at 5× they reach 5 % of R (the engine also stops a run at 10× as a runaway).
 pub const MAX_DRIVE_SPEED_RATIO: f64 = 5.0;
 
-/// Sample points per interval when following ramps for the geometry rule.
-const RAMP_SAMPLES: usize = 256;
-
 /// Why a step cannot be scheduled: the field of the step and the reason.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StepFault {
@@ -81,7 +90,6 @@ struct Geometry {
     motion: CellMotion,
     gap_m: f64,
     half_height_m: f64,
-    min_gap_m: f64,
     nominal: [DriveSetting; 2],
     v_ref_mps: f64,
 }
@@ -98,82 +106,82 @@ impl Geometry {
             motion: c.motion,
             gap_m: c.piston_gap_m,
             half_height_m: c.vessel_height_m / 2.0,
-            min_gap_m: 4.0 * cfg.max_radius_m(),
             nominal: [set(&c.bottom), set(&c.top)],
             v_ref_mps: reference_speed_mps(cfg),
         }
     }
 }
 
-/// Both drives as the engine would run them.
-struct Drives {
+/// Both drives as the engine will run them, and what the drive checks commands against.
+struct Drives<'e> {
     d: [PistonDrive; 2],
-    ramp_end_s: [f64; 2],
     frequency_hz: f64,
+    limits: CellLimits,
+    envelope: &'e MotorEnvelope,
 }
 
-impl Drives {
-    fn retarget(&mut self, k: usize, t_s: f64, target: DriveSetting, ramp_s: f64) {
-        self.d[k].retarget(t_s, target, ramp_s);
-        self.ramp_end_s[k] = t_s + ramp_s;
-    }
-}
-
-/// Expands `timeline` against the nominal configuration `cfg` (already validated),
-/// checking each command against the geometry over its ramp.
-pub(crate) fn expand(timeline: &[TimelineStep], cfg: &SimConfig) -> Result<Schedule, StepFault> {
+/// Expands `timeline` against the nominal configuration `cfg` (already validated), checking
+/// each command against the geometry over its ramp and against the drive's own validation
+/// with `envelope`.
+pub(crate) fn expand(
+    timeline: &[TimelineStep],
+    cfg: &SimConfig,
+    envelope: &MotorEnvelope,
+) -> Result<Schedule, StepFault> {
     let g = Geometry::of(cfg);
     let f0 = cfg.cell.frequency_hz;
     let rest = |k: usize| DriveSetting { amplitude_m: 0.0, ..g.nominal[k] };
     let mut drives = Drives {
         d: [PistonDrive::new(-g.gap_m / 2.0, rest(0)), PistonDrive::new(g.gap_m / 2.0, rest(1))],
-        ramp_end_s: [0.0; 2],
         frequency_hz: f0,
+        limits: CellLimits::of(cfg),
+        envelope,
     };
-    let mut commands = vec![ScheduledCommand {
-        t_s: 0.0,
-        piston: PistonSel::Both,
-        amplitude_m: 0.0,
-        frequency_hz: f0,
-        phase_rad: None,
-        ramp_s: 0.0,
-        id: 0,
-        step_index: None,
-    }];
+    let mut commands = Vec::new();
     let mut steps = Vec::with_capacity(timeline.len());
     let mut t = 0.0_f64;
-    let mut last_drive_step: Option<usize> = None;
 
     for (i, step) in timeline.iter().enumerate() {
         let start = t;
-        match &step.action {
+        let (piston, amplitude_m, frequency_hz, phase_rad, ramp_s) = match &step.action {
             StepAction::Wait { duration_s } => {
-                check_path(&g, &drives, t, t + duration_s, last_drive_step.unwrap_or(i))?;
                 t += duration_s;
+                steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
+                continue;
             }
             StepAction::Drive { piston, amplitude_m, frequency_hz, phase_rad, ramp_s } => {
-                let f = frequency_hz.unwrap_or(drives.frequency_hz);
-                let targets = targets(&g, &drives, *piston, *amplitude_m, f, *phase_rad);
-                check_targets(&g, i, *piston, &targets, f, amplitude_m.is_some())?;
-                apply(&mut drives, t, *piston, &targets, f, *ramp_s);
-                push_commands(&mut commands, t, *piston, &targets, f, *phase_rad, *ramp_s, i);
-                last_drive_step = Some(i);
+                (*piston, *amplitude_m, *frequency_hz, *phase_rad, *ramp_s)
             }
-            StepAction::StopDrive { piston, ramp_s } => {
-                let f = drives.frequency_hz;
-                let targets = targets(&g, &drives, *piston, Some(0.0), f, None);
-                check_targets(&g, i, *piston, &targets, f, true)?;
-                apply(&mut drives, t, *piston, &targets, f, *ramp_s);
-                push_commands(&mut commands, t, *piston, &targets, f, None, *ramp_s, i);
-                last_drive_step = Some(i);
-            }
+            StepAction::StopDrive { piston, ramp_s } => (*piston, Some(0.0), None, None, *ramp_s),
+        };
+        let f = frequency_hz.unwrap_or(drives.frequency_hz);
+        let targets = targets(&g, &drives, piston, amplitude_m, f, phase_rad);
+        // The motor's own limits first (a 150 Hz step is beyond the motor, whatever the cell),
+        // then the protocol's rules, then the drive's full validation.
+        for k in [0, 1] {
+            let probe = DriveCommand {
+                id: 0,
+                piston,
+                amplitude_m: targets[k].amplitude_m,
+                frequency_hz: f,
+                phase_rad,
+                ramp_s,
+            };
+            drive::check_numbers(&probe, envelope).map_err(|e| StepFault {
+                step: i,
+                field: step_field(
+                    e.field,
+                    Given { amplitude: amplitude_m.is_some(), frequency: frequency_hz.is_some() },
+                ),
+                message: format!("the drive would refuse this command: {e}"),
+            })?;
         }
+        check_targets(&g, i, piston, &targets, f, amplitude_m.is_some())?;
+        let given = Given { amplitude: amplitude_m.is_some(), frequency: frequency_hz.is_some() };
+        let request = Request { t_s: t, piston, f, phase_rad, ramp_s, step: i, given };
+        push_commands(&mut commands, &mut drives, &request, &targets)?;
+        drives.frequency_hz = f;
         steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
-    }
-    // Ramps still running when the timeline ends.
-    let tail_end = drives.ramp_end_s[0].max(drives.ramp_end_s[1]).max(t);
-    if let Some(s) = last_drive_step {
-        check_path(&g, &drives, t, tail_end, s)?;
     }
     Ok(Schedule { commands, steps, timeline_end_s: t })
 }
@@ -271,85 +279,96 @@ fn check_targets(
     Ok(())
 }
 
-fn apply(drives: &mut Drives, t_s: f64, piston: PistonSel, targets: &[DriveSetting; 2], f: f64, ramp_s: f64) {
-    let freq_changed = f != drives.frequency_hz;
-    let addressed = [piston.has_bottom(), piston.has_top()];
-    for (k, &a) in addressed.iter().enumerate() {
-        if a || freq_changed {
-            drives.retarget(k, t_s, targets[k], ramp_s);
-        }
-    }
-    drives.frequency_hz = f;
+/// Which of the step's optional fields the file gives.
+#[derive(Clone, Copy)]
+struct Given {
+    amplitude: bool,
+    frequency: bool,
 }
 
-#[allow(clippy::too_many_arguments)]
-fn push_commands(
-    commands: &mut Vec<ScheduledCommand>,
+/// What a drive or stop step asks of the drive.
+struct Request {
     t_s: f64,
     piston: PistonSel,
-    targets: &[DriveSetting; 2],
     f: f64,
     phase_rad: Option<f64>,
     ramp_s: f64,
     step: usize,
-) {
-    let mut push = |piston: PistonSel, amplitude_m: f64| {
-        let id = u32::try_from(commands.len()).unwrap_or(u32::MAX);
-        commands.push(ScheduledCommand {
-            t_s,
-            piston,
-            amplitude_m,
-            frequency_hz: f,
-            phase_rad,
-            ramp_s,
-            id,
-            step_index: Some(step),
-        });
-    };
-    match piston {
-        PistonSel::Both if targets[0].amplitude_m != targets[1].amplitude_m => {
-            push(PistonSel::Bottom, targets[0].amplitude_m);
-            push(PistonSel::Top, targets[1].amplitude_m);
-        }
-        PistonSel::Both | PistonSel::Bottom => push(piston, targets[0].amplitude_m),
-        PistonSel::Top => push(piston, targets[1].amplitude_m),
-    }
+    given: Given,
 }
 
-/// Follows both drives over [t0, t1] and checks that the pistons never come closer than
-/// 4 R_max: the gap L + A_t sin(θ+φ_t) − A_b sin(θ+φ_b) is at least
-/// L − |A_t e^{iφ_t} − A_b e^{iφ_b}| at every instant.
-fn check_path(g: &Geometry, drives: &Drives, t0: f64, t1: f64, blame: usize) -> Result<(), StepFault> {
-    if g.motion == CellMotion::WholeBox {
-        return Ok(());
-    }
-    let ramps_end = drives.ramp_end_s[0].max(drives.ramp_end_s[1]).clamp(t0, t1.max(t0));
-    let n = if ramps_end > t0 { RAMP_SAMPLES } else { 0 };
-    let times =
-        (0..=n).map(|j| t0 + (ramps_end - t0) * j as f64 / n.max(1) as f64).chain(std::iter::once(t1));
-    let mut worst: Option<(f64, f64)> = None;
-    for t in times {
-        let b = drives.d[0].setting_at(t);
-        let tp = drives.d[1].setting_at(t);
-        let re = tp.amplitude_m * tp.phase_rad.cos() - b.amplitude_m * b.phase_rad.cos();
-        let im = tp.amplitude_m * tp.phase_rad.sin() - b.amplitude_m * b.phase_rad.sin();
-        let closest = g.gap_m - re.hypot(im);
-        if worst.is_none_or(|(w, _)| closest < w) {
-            worst = Some((closest, t));
-        }
-    }
-    if let Some((closest, t)) = worst.filter(|(w, _)| *w < g.min_gap_m - 1e-12) {
+/// The step as drive commands (one, or for `both` with different amplitudes one per piston),
+/// each validated and applied by the drive's own rules on the model of the drives.
+fn push_commands(
+    commands: &mut Vec<ScheduledCommand>,
+    drives: &mut Drives,
+    r: &Request,
+    targets: &[DriveSetting; 2],
+) -> Result<(), StepFault> {
+    let split = r.piston == PistonSel::Both && targets[0].amplitude_m != targets[1].amplitude_m;
+    let parts: &[(PistonSel, usize)] = match r.piston {
+        PistonSel::Both if split => &[(PistonSel::Bottom, 0), (PistonSel::Top, 1)],
+        PistonSel::Both | PistonSel::Bottom => &[(r.piston, 0)],
+        PistonSel::Top => &[(r.piston, 1)],
+    };
+    if split && r.f != drives.frequency_hz {
         return Err(StepFault {
-            step: blame,
-            field: "amplitude_mm",
+            step: r.step,
+            field: "frequency_hz",
             message: format!(
-                "the pistons would come within {:.3} mm of each other (at t = {t:.3} s); they must \
-                 stay at least two grain diameters ({:.3} mm) apart (L = {:.3} mm)",
-                closest * 1e3,
-                g.min_gap_m * 1e3,
-                g.gap_m * 1e3
+                "this step gives the pistons different amplitudes ({:.3} and {:.3} mm), which takes \
+                 one command per piston, and changes the common frequency: the second command would \
+                 queue behind the first one's frequency ramp. Change the frequency in a step of its own",
+                targets[0].amplitude_m * 1e3,
+                targets[1].amplitude_m * 1e3
             ),
         });
     }
+    for &(piston, k) in parts {
+        let id = u32::try_from(commands.len() + 1).unwrap_or(u32::MAX);
+        let cmd = DriveCommand {
+            id,
+            piston,
+            amplitude_m: targets[k].amplitude_m,
+            frequency_hz: r.f,
+            phase_rad: r.phase_rad,
+            ramp_s: r.ramp_s,
+        };
+        let [bottom, top] = &mut drives.d;
+        let accepted =
+            drive::validate(&cmd, &drives.limits, bottom, top, r.t_s, drives.envelope).map_err(|e| {
+                StepFault {
+                    step: r.step,
+                    field: step_field(e.field, r.given),
+                    message: format!("the drive would refuse this command: {e}"),
+                }
+            })?;
+        drive::execute(&accepted, r.t_s, bottom, top);
+        commands.push(ScheduledCommand {
+            t_s: r.t_s,
+            piston,
+            amplitude_m: cmd.amplitude_m,
+            frequency_hz: r.f,
+            phase_rad: r.phase_rad,
+            ramp_s: accepted.ramp_s,
+            requested_ramp_s: r.ramp_s,
+            id,
+            step_index: r.step,
+        });
+    }
     Ok(())
+}
+
+/// The step's field (as written in the file) that a drive refusal is about.
+fn step_field(field: CommandField, given: Given) -> &'static str {
+    match field {
+        CommandField::Piston => "piston",
+        CommandField::Amplitude if given.amplitude => "amplitude_mm",
+        // A = the running amplitude, beyond the envelope at the new frequency.
+        CommandField::Amplitude if given.frequency => "frequency_hz",
+        CommandField::Amplitude | CommandField::Queue => "action",
+        CommandField::Frequency => "frequency_hz",
+        CommandField::Phase => "phase_deg",
+        CommandField::Ramp => "ramp_s",
+    }
 }

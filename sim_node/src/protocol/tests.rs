@@ -81,7 +81,9 @@ fn every_shipped_protocol_parses_and_validates() {
         assert!(!p.checks().is_empty(), "{name} has checks");
         assert!(p.duration_s() > 0.0);
         let s = p.schedule();
-        assert_eq!(s.commands[0].amplitude_m, 0.0, "{name}: starts at rest");
+        // The pistons start at rest without a command: ids count from 1, each from its step.
+        assert!(s.commands.iter().enumerate().all(|(k, c)| c.id as usize == k + 1), "{name}: ids");
+        assert!(s.commands.iter().all(|c| c.step_index < p.timeline().len()), "{name}: steps");
         assert!(s.commands.windows(2).all(|w| w[0].t_s <= w[1].t_s), "{name}: time order");
         let text = std::fs::read_to_string(format!("{PROTOCOLS_DIR}/{name}")).unwrap();
         assert!(text.starts_with('#'), "{name}: comment header");
@@ -95,7 +97,7 @@ fn quick_start_is_small_and_fast() {
     assert_eq!(p.engine().fidelity, Fidelity::Fast);
     assert!(matches!(p.cell(), CellPreset::SpaceGrainsMain { n, .. } if *n <= 1000));
     assert!(p.duration_s() <= 1.5);
-    let c = &p.schedule().commands[1];
+    let c = &p.schedule().commands[0];
     assert_eq!((c.t_s, c.amplitude_m, c.frequency_hz, c.ramp_s), (0.0, 0.005, 10.0, 0.2));
     match &p.checks()[0].kind {
         CheckKind::Regime { expect, .. } => assert_eq!(*expect, RegimeExpectation::Gas),
@@ -120,10 +122,10 @@ fn shipped_physics_targets() {
     assert!((tol - 0.002).abs() < 1e-12);
     // Both plates at their nominal amplitudes: two commands (hot 5 mm, cold 2.5 mm).
     let c = &asym.schedule().commands;
-    assert_eq!(c.len(), 3);
-    assert_eq!((c[1].piston, c[1].amplitude_m), (PistonSel::Bottom, 0.005));
-    assert_eq!((c[2].piston, c[2].amplitude_m), (PistonSel::Top, 0.0025));
-    assert!(c[1..].iter().all(|c| c.frequency_hz == 5.0));
+    assert_eq!(c.len(), 2);
+    assert_eq!((c[0].piston, c[0].amplitude_m), (PistonSel::Bottom, 0.005));
+    assert_eq!((c[1].piston, c[1].amplitude_m), (PistonSel::Top, 0.0025));
+    assert!(c.iter().all(|c| c.frequency_hz == 5.0 && c.t_s == 0.0 && c.ramp_s == 1.0));
     // ISS set S N = 4000 (above N_c ≈ 3250–3525); Maxwell N = 2000 (one-trap branch).
     let iss = get("iss");
     assert!(matches!(iss.cell(), CellPreset::SpaceGrainsMain { n: 4000, .. }));
@@ -140,7 +142,7 @@ fn shipped_physics_targets() {
     let g = pf.gravity();
     let ug_start = g["lead_in_1g_s"].as_float().unwrap() + g["pullup_s"].as_float().unwrap();
     let ug_end = ug_start + g["microgravity_s"].as_float().unwrap();
-    for c in &pf.schedule().commands[1..] {
+    for c in &pf.schedule().commands {
         assert!(c.t_s >= ug_start && c.t_s + c.ramp_s <= ug_end, "{c:?}");
     }
 }
@@ -198,12 +200,19 @@ fn wrong_type_names_line_and_field() {
 
 #[test]
 fn impossible_amplitude_is_refused_with_its_field() {
-    // L/2 + A = 20 + 11 mm > 30 mm: the piston would leave the 60 mm vessel.
+    // A = 11 mm is beyond the motor's 10 mm.
     let text = minimal("\n[[timeline]]\naction = \"drive\"\namplitude_mm = 11\n");
     let e = err(&text);
     assert!(e.is_refusal(), "{e}");
     assert_eq!(e.field(), Some("timeline[2].amplitude_mm"));
     assert_eq!(e.line(), Some(line_of(&text, "amplitude_mm = 11")));
+    assert!(e.to_string().contains("motor envelope"), "{e}");
+    // L/2 + A = 22 + 9 mm > 30 mm: the piston would leave the 60 mm vessel.
+    let text = minimal("\n[[timeline]]\naction = \"drive\"\namplitude_mm = 9\n")
+        .replace("grains = 500", "grains = 500\npiston_gap_mm = 44");
+    let e = err(&text);
+    assert_eq!(e.field(), Some("timeline[2].amplitude_mm"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "amplitude_mm = 9")));
     assert!(e.to_string().contains("vessel"), "{e}");
     // The preset's own geometry: L = 52 mm, A = 5 mm → L + 2A = 62 mm.
     let text = minimal("").replace("grains = 500", "grains = 500\npiston_gap_mm = 52");
@@ -215,29 +224,64 @@ fn impossible_amplitude_is_refused_with_its_field() {
         minimal("").replace("grains = 500", "grains = 100\npiston_gap_mm = 20").replace("= 5\n", "= 9.6\n");
     let e = err(&text);
     assert_eq!(e.field(), Some("timeline[0].amplitude_mm"), "{e}");
-    assert!(e.to_string().contains("within 0.800 mm"), "{e}");
+    assert!(e.to_string().contains("come within 0.0008 m"), "{e}");
     // Too fast for the contact stiffness: 2Aω 6× the nominal.
     let e = err(&minimal("\n[[timeline]]\naction = \"drive\"\nfrequency_hz = 60\n"));
     assert_eq!(e.field(), Some("timeline[2].frequency_hz"), "{e}");
 }
 
 #[test]
-fn geometry_is_checked_along_the_ramp() {
-    // In phase (gap L = 21 mm at all times), then the top phase ramps 0 → 360°: at the ends
-    // the pistons move together, half-way they are in opposition and come within
-    // 21 − 20 = 1 mm < 4R = 2 mm.
+fn check_refuses_what_the_drive_would_refuse_with_the_line() {
+    // ramp_s = 1e-300: below the drive's shortest ramp (a step of the piston).
+    let text = minimal("\n[[timeline]]\naction = \"drive\"\namplitude_mm = 3\nramp_s = 1e-300\n");
+    let e = err(&text);
+    assert_eq!(e.field(), Some("timeline[2].ramp_s"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "ramp_s = 1e-300")));
+    assert!(e.to_string().contains("1e-300 is shorter than the drive's shortest ramp"), "{e}");
+    // 150 Hz: beyond the motor's 60 Hz.
+    let text = minimal("\n[[timeline]]\naction = \"drive\"\nfrequency_hz = 150\nramp_s = 1\n");
+    let e = err(&text);
+    assert_eq!(e.field(), Some("timeline[2].frequency_hz"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "frequency_hz = 150")));
+    assert!(e.to_string().contains("outside the motor envelope"), "{e}");
+    // A ramp beyond the longest (600 s).
+    let e = err(&minimal("\n[[timeline]]\naction = \"drive\"\namplitude_mm = 3\nramp_s = 601\n"));
+    assert_eq!(e.field(), Some("timeline[2].ramp_s"), "{e}");
+    // 17 ramps queued at the same instant: the 17th overflows the drive's queue of 16.
+    let steps: String = (0..17)
+        .map(|k| {
+            format!(
+                "\n[[timeline]]\naction = \"drive\"\nlabel = \"q{k}\"\namplitude_mm = {}\nramp_s = 0.1\n",
+                1 + k % 2
+            )
+        })
+        .collect();
+    let text = minimal(&steps);
+    let e = err(&text);
+    // Steps 0 and 1 of `minimal` drive and wait; its 0.1 s ramp has ended by then.
+    assert_eq!(e.field(), Some("timeline[18].action"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "label = \"q16\"") - 1));
+    assert!(e.to_string().contains("16 ramps are already queued"), "{e}");
+    let sixteen: String = (0..16)
+        .map(|k| format!("\n[[timeline]]\naction = \"drive\"\namplitude_mm = {}\nramp_s = 0.1\n", 1 + k % 2))
+        .collect();
+    assert!(parse(&minimal(&sixteen)).is_ok());
+}
+
+#[test]
+fn geometry_holds_whatever_the_phases() {
+    // The drive's rule: L − A_bottom − A_top ≥ 4R whatever the phases, since a later command
+    // may change them. In phase, A = 10 mm each in a 21 mm gap keeps the gap at 21 mm, but a
+    // phase change would bring them within 1 mm < 4R = 2 mm: refused as the run would.
     let base = "name = \"t\"\n[cell]\npreset = \"space_grains_main\"\ngrains = 100\npiston_gap_mm = 21\n\
-                [[timeline]]\naction = \"drive\"\namplitude_mm = 10\nphase_deg = 0\n";
-    let ok = format!("{base}[[timeline]]\naction = \"wait\"\nduration_s = 1\n");
-    let p = parse(&ok).unwrap();
-    assert_eq!(p.schedule().commands[1].phase_rad, Some(0.0));
-    let bad = format!(
-        "{base}[[timeline]]\naction = \"drive\"\npiston = \"top\"\nphase_deg = 360\nramp_s = 1\n\
-         [[timeline]]\naction = \"wait\"\nduration_s = 2\n"
-    );
-    let e = err(&bad);
-    assert_eq!(e.field(), Some("timeline[1]"), "{e}");
-    assert!(e.to_string().contains("come within"), "{e}");
+                [[timeline]]\naction = \"drive\"\namplitude_mm = AMP\nphase_deg = 0\nramp_s = 1\n\
+                [[timeline]]\naction = \"wait\"\nduration_s = 1\n";
+    let e = err(&base.replace("AMP", "10"));
+    assert_eq!(e.field(), Some("timeline[0].amplitude_mm"), "{e}");
+    assert!(e.to_string().contains("come within 0.0010 m"), "{e}");
+    // 9.5 mm each: 21 − 19 = 2 mm = 4R, accepted.
+    let p = parse(&base.replace("AMP", "9.5")).unwrap();
+    assert_eq!(p.schedule().commands[0].phase_rad, Some(0.0));
 }
 
 #[test]
@@ -325,21 +369,38 @@ fn timeline_expands_to_the_right_command_times() {
         [[timeline]]\naction = \"wait\"\nduration_s = 0.5\n";
     let p = parse(text).unwrap();
     let s = p.schedule();
-    let got: Vec<(f64, PistonSel, f64, f64, Option<f64>, f64, u32, Option<usize>)> = s
+    let got: Vec<(f64, PistonSel, f64, f64, Option<f64>, f64, u32, usize)> = s
         .commands
         .iter()
-        .map(|c| (c.t_s, c.piston, c.amplitude_m, c.frequency_hz, c.phase_rad, c.ramp_s, c.id, c.step_index))
+        .map(|c| {
+            (
+                c.t_s,
+                c.piston,
+                c.amplitude_m,
+                c.frequency_hz,
+                c.phase_rad,
+                c.requested_ramp_s,
+                c.id,
+                c.step_index,
+            )
+        })
         .collect();
     let q = std::f64::consts::FRAC_PI_2;
+    // The pistons start at rest without a command; ids count from 1.
     assert_eq!(
         got,
         [
-            (0.0, PistonSel::Both, 0.0, 10.0, None, 0.0, 0, None),
-            (0.0, PistonSel::Both, 0.002, 10.0, None, 0.5, 1, Some(0)),
-            (1.5, PistonSel::Top, 0.004, 12.0, Some(q), 0.0, 2, Some(2)),
-            (3.5, PistonSel::Both, 0.0, 12.0, None, 0.25, 3, Some(4)),
+            (0.0, PistonSel::Both, 0.002, 10.0, None, 0.5, 1, 0),
+            (1.5, PistonSel::Top, 0.004, 12.0, Some(q), 0.0, 2, 2),
+            (3.5, PistonSel::Both, 0.0, 12.0, None, 0.25, 3, 4),
         ]
     );
+    // Explicit ramps are kept; the top's ramp_s = 0 (2 → 4 mm, 10 → 12 Hz, φ → 90°) becomes
+    // the shortest whole-millisecond ramp within the envelope: a few tens of ms, not a step.
+    let ramps: Vec<f64> = s.commands.iter().map(|c| c.ramp_s).collect();
+    assert_eq!((ramps[0], ramps[2]), (0.5, 0.25));
+    let ms = ramps[1] * 1e3;
+    assert!(ramps[1] >= 0.001 && ramps[1] < 0.2 && (ms - ms.round()).abs() < 1e-9, "ramp {} s", ramps[1]);
     assert_eq!(s.timeline_end_s, 4.0);
     assert_eq!(p.duration_s(), 4.0);
     let spans: Vec<(f64, f64)> = s.steps.iter().map(|t| (t.start_s, t.end_s)).collect();
@@ -467,7 +528,7 @@ fn the_documented_example_parses() {
     assert_eq!(p.duration_s(), 12.0);
     assert_eq!(p.schedule().timeline_end_s, 11.5);
     assert_eq!(p.checks().len(), 4);
-    let top = &p.schedule().commands[2];
+    let top = &p.schedule().commands[1];
     assert_eq!((top.t_s, top.piston, top.amplitude_m), (10.0, PistonSel::Top, 0.003));
 }
 

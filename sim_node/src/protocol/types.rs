@@ -5,47 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::diagnostics::regime::Regime;
 use crate::engine::{EngineKind, Fidelity, Integrator, WallId};
 
-/// Which piston(s) a drive command addresses (ICD `DriveCommand.piston`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PistonSel {
-    /// Both pistons.
-    Both,
-    /// The bottom piston (z < 0; the hot plate of the asymmetric cell).
-    Bottom,
-    /// The top piston (z > 0).
-    Top,
-}
-
-impl PistonSel {
-    /// The ICD code: `PISTON_BOTTOM = 0`, `PISTON_TOP = 1`, `PISTON_BOTH = 2`.
-    pub fn icd_code(self) -> u8 {
-        match self {
-            PistonSel::Bottom => 0,
-            PistonSel::Top => 1,
-            PistonSel::Both => 2,
-        }
-    }
-
-    /// `"both"`, `"bottom"` or `"top"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            PistonSel::Both => "both",
-            PistonSel::Bottom => "bottom",
-            PistonSel::Top => "top",
-        }
-    }
-
-    /// Whether the bottom piston is addressed.
-    pub fn has_bottom(self) -> bool {
-        matches!(self, PistonSel::Both | PistonSel::Bottom)
-    }
-
-    /// Whether the top piston is addressed.
-    pub fn has_top(self) -> bool {
-        matches!(self, PistonSel::Both | PistonSel::Top)
-    }
-}
+pub use crate::instrument::drive::PistonSel;
 
 /// `[material]`: overrides of the preset's contact law (PHYSICS.md §2.11); `None` keeps the
 /// preset's value (ε = 0.9; μ = 0.2, or 0.7 for the bi-disperse cell).

@@ -7,7 +7,9 @@
 # Each piston follows z(t) = amplitude_m * sin(2 pi frequency_hz t + phase_rad)
 # about its rest position. The frequency is common to both pistons: a command
 # for one piston also sets the frequency of the other. The twin moves from the
-# current drive state to the commanded one with a linear ramp of ramp_s.
+# current drive state to the commanded one along a smooth ramp of ramp_s (the
+# piston never steps); the ramp queues behind a running ramp of the pistons it
+# moves (docs/ICD.md "Commands accepted by the twin").
 # The command is validated against the cell geometry (the pistons never meet
 # or leave the cell) and the motor envelope; a rejected command changes nothing.
 # SI units throughout.
@@ -32,5 +34,6 @@ float64 frequency_hz
 # Phase of the addressed piston(s) relative to the drive clock [rad].
 float64 phase_rad
 
-# Duration of the linear ramp to the new state [s]; 0 applies it at once.
+# Duration of the ramp to the new state [s]: 0.001 to 600, or 0 for the
+# shortest ramp within the motor envelope (none if nothing changes).
 float64 ramp_s

@@ -1,0 +1,96 @@
+//! The protocol run's command path, shared by `sim_node run` and its tests: a protocol's own
+//! drive commands applied to the instrument, and what happens when the twin refuses one.
+
+use std::fmt;
+
+use anyhow::Result;
+use msgs::spacegrains_msgs::ProtocolEvent;
+
+use crate::bus::Fanout;
+use crate::instrument::drive::DriveCommand;
+use crate::instrument::twin::Instrument;
+use crate::protocol::{Protocol, ScheduledCommand};
+use crate::record::ProtocolEventOut;
+
+/// One of the protocol's own commands that the twin refused: the run does not follow its
+/// protocol from there, so it stops and fails.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefusedCommand {
+    /// Command id.
+    pub id: u32,
+    /// Zero-based timeline step that issued it.
+    pub step_index: usize,
+    /// The step's name.
+    pub step_name: String,
+    /// Where the step is in the protocol file (`file:line:column`).
+    pub location: String,
+    /// Simulated time of the refusal (s).
+    pub t_s: f64,
+    /// The drive's reason (the ack's).
+    pub reason: String,
+}
+
+impl fmt::Display for RefusedCommand {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "the twin refused the protocol's command {} (timeline[{}] '{}', {}) at t = {:.6} s: {}",
+            self.id, self.step_index, self.step_name, self.location, self.t_s, self.reason
+        )
+    }
+}
+
+/// A scheduled drive command in words (the `check` listing and the protocol events).
+pub fn describe_command(c: &ScheduledCommand) -> String {
+    let ramp = if c.requested_ramp_s == 0.0 && c.ramp_s > 0.0 {
+        format!("ramp {} s (ramp_s = 0: the shortest within the motor envelope)", c.ramp_s)
+    } else {
+        format!("ramp {} s", c.ramp_s)
+    };
+    format!(
+        "t = {:.3} s  command {} (timeline[{}]): drive {} A = {} m, f = {} Hz, {ramp}",
+        c.t_s,
+        c.id,
+        c.step_index,
+        c.piston.name(),
+        c.amplitude_m,
+        c.frequency_hz
+    )
+}
+
+/// Applies one of `proto`'s scheduled commands now: the ack and a protocol event go to
+/// `sink`. `Ok(Err(_))` when the twin refused it; `Err` when the sink failed.
+pub fn apply_scheduled(
+    proto: &Protocol,
+    c: &ScheduledCommand,
+    inst: &mut Instrument,
+    sink: &mut Fanout,
+) -> Result<Result<(), RefusedCommand>> {
+    let cmd = DriveCommand {
+        id: c.id,
+        piston: c.piston,
+        amplitude_m: c.amplitude_m,
+        frequency_hz: c.frequency_hz,
+        phase_rad: c.phase_rad,
+        ramp_s: c.ramp_s,
+    };
+    let ack = inst.command(&cmd, sink)?;
+    sink.protocol_event(&ProtocolEventOut {
+        t_s: inst.time_s(),
+        kind: ProtocolEvent::STEP_STARTED,
+        step_index: u32::try_from(c.step_index).unwrap_or(u32::MAX),
+        step_name: format!("command {}", c.id),
+        text: describe_command(c),
+    })?;
+    if ack.accepted {
+        return Ok(Ok(()));
+    }
+    Ok(Err(RefusedCommand {
+        id: c.id,
+        step_index: c.step_index,
+        step_name: proto.timeline().get(c.step_index).map(|s| s.name()).unwrap_or_default(),
+        location: proto.locate(&format!("timeline[{}]", c.step_index)).to_string(),
+        t_s: inst.time_s(),
+        reason: ack.reason,
+    }))
+}

@@ -8,6 +8,8 @@ echo "== python tools (scripts/setup-python.sh)"
 bash scripts/setup-python.sh
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
+echo "== layout: no module cycles (scripts/ci/check-module-cycles.py)"
+python3 scripts/ci/check-module-cycles.py
 echo "== cargo clippy -D warnings (default features, then all features: the Rerun sink)"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings

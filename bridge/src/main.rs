@@ -180,7 +180,7 @@ fn open_transports(args: &ReplayArgs, catalogue: &Catalogue) -> Result<Vec<Box<d
         return Ok(Vec::new());
     }
     let cfg = BusConfig::from_env(&args.node_name, catalogue.namespace())?;
-    Ok(bridge::bus::open_transports(&cfg, args.ros2, args.zenoh.as_deref(), catalogue)?)
+    Ok(bridge::transports::open_transports(&cfg, args.ros2, args.zenoh.as_deref(), catalogue)?)
 }
 
 #[cfg(feature = "rerun")]
@@ -418,7 +418,7 @@ fn record(
     let catalogue = Catalogue::new(namespace).context("--namespace")?;
     let cfg = BusConfig::from_env(node_name, catalogue.namespace())?;
     let mut listeners: Vec<Box<dyn Listener>> =
-        bridge::bus::open_listeners(&cfg, ros2, zenoh.as_deref(), &catalogue)?;
+        bridge::transports::open_listeners(&cfg, ros2, zenoh.as_deref(), &catalogue)?;
     if listeners.is_empty() {
         bail!("nothing to listen to: give --ros2 and/or --zenoh CONFIG");
     }

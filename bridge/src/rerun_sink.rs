@@ -9,6 +9,7 @@
 //!
 //! Decimation ([`RerunOptions`]) thins only what goes to the viewer, never the recording.
 
+use granular::diagnostics::kinetics::{peak_drive_speed_mps, speed_class};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
@@ -177,22 +178,9 @@ struct CellDims {
     whole_box: bool,
 }
 
-/// Speed classes of the thesis's snapshots (PHYSICS.md, colour classes): blue |v_z| < Aω,
-/// green Aω ≤ |v_z| < 2Aω, orange 2Aω ≤ |v_z|.
+/// Colours of the thesis's speed classes ([`granular::diagnostics::kinetics::speed_class`]):
+/// blue |v_z| < Aω, green Aω ≤ |v_z| < 2Aω, orange 2Aω ≤ |v_z|.
 pub const SPEED_CLASS_RGB: [[u8; 3]; 3] = [[31, 119, 180], [44, 160, 44], [255, 127, 14]];
-
-/// Class (0, 1, 2) of a vertical speed against the drive's peak speed Aω; 0 when the drive is
-/// off (Aω = 0) only for a grain at rest, else 2.
-pub fn speed_class(vz_mps: f32, a_omega_mps: f64) -> usize {
-    let v = f64::from(vz_mps.abs());
-    if v < a_omega_mps {
-        0
-    } else if v < 2.0 * a_omega_mps {
-        1
-    } else {
-        2
-    }
-}
 
 /// Logs the twin's messages to Rerun. See the module documentation.
 pub struct RerunLogger {
@@ -371,7 +359,7 @@ impl RerunLogger {
                 let vz = field("vz").unwrap_or_else(|| vec![0.0; x.len()]);
                 let a_omega = self.a_omega_mps;
                 let colors = vz.iter().map(|v| {
-                    let [r, g, b] = SPEED_CLASS_RGB[speed_class(*v, a_omega)];
+                    let [r, g, b] = SPEED_CLASS_RGB[speed_class(f64::from(*v), a_omega)];
                     rerun::Color::from_rgb(r, g, b)
                 });
                 let points = rerun::Points3D::new((0..x.len()).map(|i| [x[i], y[i], z[i]]))
@@ -480,7 +468,7 @@ impl RerunLogger {
             TopicKey::DriveState => {
                 let Some(d) = dec::<sg::DriveState>(cdr) else { return Ok(false) };
                 let amplitude = d.bottom_amplitude_m.max(d.top_amplitude_m);
-                self.a_omega_mps = amplitude * 2.0 * std::f64::consts::PI * d.frequency_hz;
+                self.a_omega_mps = peak_drive_speed_mps(amplitude, d.frequency_hz);
                 let mut shown = self.scalar("/drive/bottom/amplitude", t_ns, d.bottom_amplitude_m)?;
                 shown |= self.scalar("/drive/top/amplitude", t_ns, d.top_amplitude_m)?;
                 shown |= self.scalar("/drive/frequency", t_ns, d.frequency_hz)?;
@@ -606,16 +594,6 @@ impl ReplaySink for RerunLogger {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn speed_classes_follow_the_thesis() {
-        let a_omega = 0.5;
-        assert_eq!(speed_class(0.1, a_omega), 0);
-        assert_eq!(speed_class(-0.49, a_omega), 0);
-        assert_eq!(speed_class(0.5, a_omega), 1);
-        assert_eq!(speed_class(-0.99, a_omega), 1);
-        assert_eq!(speed_class(1.0, a_omega), 2);
-    }
 
     #[test]
     fn connect_addresses() {

@@ -107,18 +107,24 @@ struct Attached {
 /// The node's output: the MCAP recording plus every transport.
 pub struct Fanout {
     /// The recording (always written; telemetry is never dropped there).
-    pub mcap: McapSink,
+    mcap: McapSink,
     transports: Vec<Attached>,
     catalogue: Catalogue,
     /// Pacing figures added to `/diagnostics` when set.
-    pub pacing: Option<(Pace, PacingState)>,
+    pacing: Option<(Pace, PacingState)>,
+    commands: CommandCounts,
+}
+
+/// Commands the node took from the bus.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CommandCounts {
     /// Commands received (topic and service), decoded or not.
-    pub commands_received: u64,
+    pub received: u64,
     /// Commands rejected (malformed, unknown piston, outside the envelope, …).
-    pub commands_rejected: u64,
+    pub rejected: u64,
     /// Most commands taken from the transports in one poll (between two engine chunks): how
     /// deep the transports' command queues got at the node's end.
-    pub commands_max_per_poll: u64,
+    pub max_per_poll: u64,
 }
 
 impl std::fmt::Debug for Fanout {
@@ -140,10 +146,28 @@ impl Fanout {
                 .collect(),
             catalogue,
             pacing: None,
-            commands_received: 0,
-            commands_rejected: 0,
-            commands_max_per_poll: 0,
+            commands: CommandCounts::default(),
         }
+    }
+
+    /// The recording.
+    pub fn recording(&self) -> &McapSink {
+        &self.mcap
+    }
+
+    /// The recording, to write metadata or finish it.
+    pub fn recording_mut(&mut self) -> &mut McapSink {
+        &mut self.mcap
+    }
+
+    /// Sets the pace and pacing figures that `/diagnostics` reports (`None`: not paced).
+    pub fn set_pacing(&mut self, pacing: Option<(Pace, PacingState)>) {
+        self.pacing = pacing;
+    }
+
+    /// Commands taken from the bus so far.
+    pub fn command_counts(&self) -> CommandCounts {
+        self.commands
     }
 
     /// Whether any transport is attached.
@@ -218,8 +242,8 @@ impl Fanout {
             kv("real_time_factor", format!("{:.4}", st.real_time_factor)),
             kv("lag_s", format!("{:.3}", st.lag_s)),
             kv("max_lag_s", format!("{:.3}", st.max_lag_s)),
-            kv("commands_received", self.commands_received.to_string()),
-            kv("commands_rejected", self.commands_rejected.to_string()),
+            kv("commands_received", self.commands.received.to_string()),
+            kv("commands_rejected", self.commands.rejected.to_string()),
         ];
         let mut dropped = 0;
         for (name, s, errors) in self.transport_stats() {
@@ -252,9 +276,6 @@ impl Fanout {
 
 impl OutputSink for Fanout {
     fn output(&mut self, out: Output) -> Result<()> {
-        if let Output::Science(s) = &out {
-            self.mcap.science.push(s.clone());
-        }
         let is_diag = matches!(out, Output::Diagnostics { .. });
         for (key, t_s, bytes) in encode(&out)? {
             if is_diag {
@@ -323,13 +344,13 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
         fan.transports[i].transport.poll(&mut buf)?;
         for inc in buf.drain(..) {
             handled += 1;
-            fan.commands_received += 1;
+            fan.commands.received += 1;
             let ack = match &inc {
                 Incoming::Message { topic, cdr, .. } => {
                     let is_command =
                         fan.catalogue.get(TopicKey::DriveCommand).is_some_and(|s| &s.name == topic);
                     if !is_command {
-                        fan.commands_rejected += 1;
+                        fan.commands.rejected += 1;
                         continue;
                     }
                     match msgs::decode_cdr::<WireCommand>(cdr) {
@@ -368,17 +389,17 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
                 }
             };
             if !ack.accepted {
-                fan.commands_rejected += 1;
+                fan.commands.rejected += 1;
             }
         }
     }
-    fan.commands_max_per_poll = fan.commands_max_per_poll.max(handled as u64);
+    fan.commands.max_per_poll = fan.commands.max_per_poll.max(handled as u64);
     Ok(handled)
 }
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
-mod tests {
+pub(crate) mod tests {
     use std::sync::{Arc, Mutex};
 
     use bridge::{BusError, ReplyToken};
@@ -386,14 +407,14 @@ mod tests {
     use msgs::spacegrains_msgs::CommandAck as WireAck;
 
     use super::*;
-    use crate::engine::{CellPreset, GrainInit, SoftSphereEngine};
     use crate::instrument::twin::InstrumentConfig;
+    use granular::{CellPreset, GrainInit, SoftSphereEngine};
 
     /// What an in-memory transport saw.
     #[derive(Default)]
-    struct Seen {
-        inbox: Vec<Incoming>,
-        published: Vec<(String, Vec<u8>)>,
+    pub(crate) struct Seen {
+        pub(crate) inbox: Vec<Incoming>,
+        pub(crate) published: Vec<(String, Vec<u8>)>,
         responses: Vec<(u64, Vec<u8>)>,
         fail_publish: bool,
     }
@@ -428,7 +449,7 @@ mod tests {
         }
     }
 
-    fn setup(tag: &str) -> (Instrument, Fanout, Arc<Mutex<Seen>>, std::path::PathBuf) {
+    pub(crate) fn setup(tag: &str) -> (Instrument, Fanout, Arc<Mutex<Seen>>, std::path::PathBuf) {
         let cfg = CellPreset::set_s(1).config();
         let idle = GrainInit {
             species: 0,
@@ -464,47 +485,8 @@ mod tests {
         .unwrap()
     }
 
-    fn on_topic(cdr: Vec<u8>) -> Incoming {
+    pub(crate) fn on_topic(cdr: Vec<u8>) -> Incoming {
         Incoming::Message { topic: "/spacegrains/drive/command".into(), cdr, received_unix_ns: 0 }
-    }
-
-    #[test]
-    fn a_protocol_command_the_twin_refuses_is_reported_with_its_step_and_line() {
-        // Sixteen long ramps from the bus fill the drive's queue; the protocol's own command
-        // that follows is refused by the drive, and the run learns it with the step and line.
-        let (mut inst, mut fan, seen, path) = setup("refused");
-        let long = |id: u32, a: f64| {
-            msgs::encode_cdr(&WireCommand {
-                id,
-                piston: 2,
-                amplitude_m: a,
-                frequency_hz: 10.0,
-                phase_rad: f64::NAN,
-                ramp_s: 600.0,
-            })
-            .unwrap()
-        };
-        seen.lock().unwrap().inbox =
-            (0..16).map(|k| on_topic(long(100 + k, 0.001 * f64::from(1 + k % 2)))).collect();
-        assert_eq!(service_commands(&mut inst, &mut fan).unwrap(), 16);
-        let text = "name = \"t\"\n[cell]\npreset = \"space_grains_main\"\ngrains = 1\n\n\
-                    [[timeline]]\naction = \"drive\"\nlabel = \"ramp up\"\namplitude_mm = 3\nramp_s = 0.5\n\n\
-                    [[timeline]]\naction = \"wait\"\nduration_s = 1\n";
-        let proto = crate::protocol::Protocol::from_toml_str(text, "t.toml").unwrap();
-        let c = &proto.schedule().commands[0];
-        let refused = crate::run::apply_scheduled(&proto, c, &mut inst, &mut fan).unwrap().unwrap_err();
-        assert_eq!((refused.id, refused.step_index, refused.step_name.as_str()), (1, 0, "ramp up"));
-        assert_eq!(refused.location, "t.toml:6:1");
-        assert!(refused.reason.contains("16 ramps are already queued"), "{refused}");
-        assert!(refused.to_string().contains("timeline[0] 'ramp up', t.toml:6:1"), "{refused}");
-        // The ack went out with the refusal.
-        let s = seen.lock().unwrap();
-        let last: WireAck =
-            msgs::decode_cdr(&s.published.iter().rev().find(|(t, _)| t.ends_with("drive/ack")).unwrap().1)
-                .unwrap();
-        assert!(last.id == 1 && !last.accepted, "{last:?}");
-        drop(s);
-        let _ = std::fs::remove_file(path);
     }
 
     #[test]
@@ -577,7 +559,7 @@ mod tests {
         assert_eq!((responses[0].0, responses[0].1.id, responses[0].1.accepted), (1, 21, true));
         assert_eq!((responses[1].0, responses[1].1.accepted), (2, false));
         assert!(responses[1].1.reason.starts_with("malformed spacegrains_msgs/srv/SetDrive_Request"));
-        assert_eq!((fan.commands_received, fan.commands_rejected, fan.commands_max_per_poll), (8, 6, 8));
+        assert_eq!((fan.commands.received, fan.commands.rejected, fan.commands.max_per_poll), (8, 6, 8));
         // Recorded: the five decodable commands (rejected ones included), not the malformed.
         assert_eq!(fan.mcap.counts.get("/spacegrains/drive/command"), Some(&5));
         assert_eq!(fan.mcap.counts.get("/spacegrains/drive/ack"), Some(&8));

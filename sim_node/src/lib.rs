@@ -1,8 +1,8 @@
 //! # sim_node — the SpaceGrains digital twin's simulation side
 //!
-//! * [`engine`]: the soft-sphere granular molecular-dynamics engine (PHYSICS.md §1–2).
-//! * [`event`]: the event-driven hard-sphere engine (real time).
-//! * [`diagnostics`]: the thesis's observables and analytic models (PHYSICS.md §4–5).
+//! The granular physics (the engines, presets and diagnostics) is the `granular` crate; this
+//! crate is the twin around it.
+//!
 //! * [`instrument`]: the instrument around the engine: drive and its command model, sensors,
 //!   cameras, gravity profiles, science telemetry.
 //! * [`protocol`]: experiment protocols (TOML), checked, with their drive schedule.
@@ -10,19 +10,19 @@
 //! * [`record`]: the MCAP recording and the run report.
 //! * [`bus`]: the node on a ROS 2 bus: outputs fanned out to MCAP and transports, drive
 //!   commands from the bus, real-time pacing.
+//! * [`study`]: what validation and sweeps share: one run's setup and observables, errors,
+//!   atomic result files.
 //! * [`validation`]: validation cases against the thesis, runner and report (PHYSICS.md §6).
 //! * [`sweep`]: parameter grids and threshold bisections, resumable, exportable to Slurm.
 //!
-//! The engine knows nothing of ROS or of any transport: it is driven by plain
-//! Rust calls and exposes plain Rust data.
+//! The physics knows nothing of ROS or of any transport: it is driven by plain Rust calls and
+//! exposes plain Rust data.
 
 pub mod bus;
-pub mod diagnostics;
-pub mod engine;
-pub mod event;
 pub mod instrument;
 pub mod protocol;
 pub mod record;
 pub mod run;
+pub mod study;
 pub mod sweep;
 pub mod validation;

@@ -1,28 +1,27 @@
 //! `sim_node`: runs an experiment protocol on the simulated SpaceGrains instrument and
 //! records every sensor stream into an MCAP file (rosbag2 convention), no server needed.
 
-use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use bridge::RecordingSummary;
 use clap::{Parser, Subcommand};
+use granular::{EngineKind, Fidelity};
 use indicatif::{ProgressBar, ProgressStyle};
-use msgs::catalogue::{Catalogue, Direction, TopicKey};
-use msgs::spacegrains_msgs::ProtocolEvent;
-use sim_node::bus::{Fanout, Pace, Pacer, PacingState, BUS_CHUNK_S};
-use sim_node::engine::{build_engine, EngineKind, Fidelity};
-use sim_node::instrument::camera::CameraConfig;
-use sim_node::instrument::gravity::GravityProfile;
-use sim_node::instrument::twin::{Instrument, InstrumentConfig};
-use sim_node::protocol::{Observation, Protocol};
-use sim_node::record::{McapSink, ProtocolEventOut, RunReport};
-use sim_node::run::describe_command;
+use msgs::catalogue::Catalogue;
+use sim_node::bus::{CommandCounts, Fanout, Pace, PacingState};
+use sim_node::protocol::{CheckOutcome, Protocol};
+use sim_node::record::{McapSink, RunReport};
+use sim_node::run::{
+    check_events, describe_command, execute, run_report, RunMonitor, RunOptions, RunOutcome, RunPlan,
+};
 
-mod sim_node_bus;
-mod study;
+mod cli;
+
+use cli::{studies, transports};
 
 /// The SpaceGrains digital twin.
 #[derive(Parser, Debug)]
@@ -40,35 +39,7 @@ enum Command {
     /// and the report); 2: bad input (nothing ran); 3: the run stopped on an error (the
     /// recording is finished up to it); 130: interrupted (Ctrl-C; the recording is finished
     /// cleanly).
-    Run {
-        /// Protocol file, e.g. recordings/protocols/quick-start.toml.
-        protocol: PathBuf,
-        /// Output folder.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Seed (overrides the protocol's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Time step: paper (Δt_c/100) or fast (Δt_c/25); overrides the protocol's.
-        #[arg(long, value_parser = parse_fidelity)]
-        fidelity: Option<Fidelity>,
-        /// Worker threads (results are identical whatever the number).
-        #[arg(long, default_value_t = 2)]
-        threads: usize,
-        /// Engine: dem (soft spheres, the thesis's model) or event (event-driven hard spheres,
-        /// fast enough for real time); overrides the protocol's `[engine] kind`. Default: the
-        /// protocol's, else event under realtime pace and dem otherwise.
-        #[arg(long, value_parser = parse_engine)]
-        engine: Option<EngineKind>,
-        #[command(flatten)]
-        bus: BusArgs,
-        /// Stop at this simulated time (s) instead of the protocol's end (short runs, e.g. the
-        /// reference recordings); the checks are evaluated on what ran.
-        #[arg(long, value_name = "T_S", value_parser = parse_until)]
-        until: Option<f64>,
-        #[command(flatten)]
-        rerun: RerunArgs,
-    },
+    Run(RunCli),
     /// Validate a protocol as `run` would, without running it: the file, the cell and its
     /// grain placement, the gravity profile, the recording rates, and every drive command of
     /// the timeline through the drive's own validation (envelope, ramps, queue). Prints the
@@ -79,10 +50,42 @@ enum Command {
         protocol: PathBuf,
     },
     /// Run validation cases against the thesis and write the report (exit 1 if one fails).
-    Validate(study::ValidateArgs),
+    Validate(studies::ValidateArgs),
     /// Parameter sweeps: run, resume, export to Slurm, merge.
     #[command(subcommand)]
-    Sweep(study::SweepCommand),
+    Sweep(studies::SweepCommand),
+}
+
+/// `sim_node run`'s options.
+#[derive(clap::Args, Debug)]
+struct RunCli {
+    /// Protocol file, e.g. recordings/protocols/quick-start.toml.
+    protocol: PathBuf,
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Seed (overrides the protocol's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Time step: paper (Δt_c/100) or fast (Δt_c/25); overrides the protocol's.
+    #[arg(long, value_parser = parse_fidelity)]
+    fidelity: Option<Fidelity>,
+    /// Worker threads (results are identical whatever the number).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Engine: dem (soft spheres, the thesis's model) or event (event-driven hard spheres,
+    /// fast enough for real time); overrides the protocol's `[engine] kind`. Default: the
+    /// protocol's, else event under realtime pace and dem otherwise.
+    #[arg(long, value_parser = parse_engine)]
+    engine: Option<EngineKind>,
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Stop at this simulated time (s) instead of the protocol's end (short runs, e.g. the
+    /// reference recordings); the checks are evaluated on what ran.
+    #[arg(long, value_name = "T_S", value_parser = parse_until)]
+    until: Option<f64>,
+    #[command(flatten)]
+    rerun: RerunArgs,
 }
 
 /// The bus options of `run` (docs/ICD.md "DDS", "Commands and pacing").
@@ -240,371 +243,242 @@ fn main() {
                 2
             }
         },
-        Command::Validate(args) => study::validate(args),
-        Command::Sweep(cmd) => study::sweep(cmd),
-        Command::Run { protocol, out, seed, fidelity, threads, engine, bus, until, rerun } => {
-            match run(protocol, out, seed, fidelity, threads, engine, bus, until, &rerun) {
-                Ok(code) => code,
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    2
-                }
+        Command::Validate(args) => studies::validate(args),
+        Command::Sweep(cmd) => studies::sweep(cmd),
+        Command::Run(args) => match run(&args) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                2
             }
-        }
+        },
     };
     std::process::exit(code);
 }
 
 /// What `run` does before its first step, without writing anything: the protocol, the
 /// engine configuration, the gravity profile and the engine (its grain placement).
-fn check(path: &std::path::Path) -> Result<()> {
-    let proto = Protocol::load(path)?;
-    let cfg = proto.sim_config(None, None)?;
-    let gravity = gravity_of(&proto)?;
-    gravity.build(cfg.seed).context("[gravity]")?;
-    let kind = proto.engine().kind.unwrap_or(EngineKind::Dem);
-    build_engine(kind, cfg).context("placing the grains")?;
-    println!("{}: ok ({}, {:.3} s simulated)", path.display(), proto.name(), proto.duration_s());
-    for c in &proto.schedule().commands {
+fn check(path: &Path) -> Result<()> {
+    let plan = RunPlan::new(Protocol::load(path)?, &RunOptions::default())?;
+    plan.build_engine()?;
+    let p = &plan.protocol;
+    println!("{}: ok ({}, {:.3} s simulated)", path.display(), p.name(), p.duration_s());
+    for c in &p.schedule().commands {
         println!("  {}", describe_command(c));
     }
     Ok(())
 }
 
-/// The protocol's `[gravity]` table as a typed profile.
-fn gravity_of(proto: &Protocol) -> Result<GravityProfile> {
-    toml::Value::Table(proto.gravity().clone()).try_into().map_err(|e| anyhow::anyhow!("[gravity]: {e}"))
-}
-
-#[allow(clippy::too_many_arguments)] // one per `run` option group
-fn run(
-    path: PathBuf,
-    out: PathBuf,
-    seed: Option<u64>,
-    fidelity: Option<Fidelity>,
-    threads: usize,
-    engine_kind: Option<EngineKind>,
-    bus: BusArgs,
-    until: Option<f64>,
-    rerun: &RerunArgs,
-) -> Result<i32> {
-    let proto = Protocol::load(&path)?;
+/// `sim_node run`: plan, engine, outputs, the run, its report; the exit code.
+fn run(args: &RunCli) -> Result<i32> {
+    let bus = &args.bus;
     if !(0.0..=600.0).contains(&bus.bus_wait_s) {
         anyhow::bail!("--bus-wait-s {}: expected 0 to 600 seconds", bus.bus_wait_s);
     }
-    let on_bus = bus.ros2 || bus.zenoh.is_some();
-    let pace = bus.pace.unwrap_or(if on_bus { Pace::Realtime } else { Pace::Max });
-    let kind = engine_kind.or(proto.engine().kind).unwrap_or(match pace {
-        Pace::Realtime => EngineKind::Event,
-        Pace::Max => EngineKind::Dem,
-    });
-    let cfg = proto.sim_config(fidelity, seed)?;
-    let seed = cfg.seed;
-    let fid = if cfg.integration.steps_per_contact >= 100.0 { "paper" } else { "fast" };
-    let gravity = gravity_of(&proto)?;
-    let g_engine = gravity.build(seed).context("[gravity]")?;
-    let g_topic = gravity.build(seed).context("[gravity]")?;
-    let rec = proto.recording();
-    let mut icfg = InstrumentConfig { envelope: *proto.motor_envelope(), ..InstrumentConfig::default() };
-    if rec.cameras {
-        icfg.cameras = Some(CameraConfig {
-            width_px: rec.camera_width_px,
-            height_px: rec.camera_height_px,
-            frame_rate_hz: rec.camera_fps,
-            ..CameraConfig::default()
-        });
-    }
-    icfg.accelerometer.sample_rate_hz = if rec.accelerometers { rec.accelerometer_rate_hz } else { 0.0 };
-    icfg.force.sample_rate_hz = if rec.force_sensors { rec.force_sensor_rate_hz } else { 0.0 };
-    icfg.force.walls = rec.force_sensor_walls.iter().map(|w| w.name()).collect();
-    icfg.rates.science_hz = if rec.science { rec.science_rate_hz } else { 0.0 };
-    icfg.rates.drive_state_hz = if rec.drive_state { rec.drive_state_rate_hz } else { 0.0 };
-    icfg.rates.grains_hz = if rec.grains { rec.grains_rate_hz } else { 0.0 };
-
+    let options = RunOptions {
+        seed: args.seed,
+        fidelity: args.fidelity,
+        engine: args.engine,
+        pace: bus.pace,
+        on_bus: bus.ros2 || bus.zenoh.is_some(),
+        until_s: args.until,
+    };
+    let plan = RunPlan::new(Protocol::load(&args.protocol)?, &options)?;
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
+        .num_threads(args.threads.max(1))
         .thread_name(|i| format!("engine-worker-{i}"))
         .build()?;
     // Build the engine (placement can still refuse) before anything is written.
-    let engine = pool.install(|| build_engine(kind, cfg.clone()))?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
-    let mcap_path = out.join(format!("{stem}.mcap"));
-    let catalogue = Catalogue::new(&bus.namespace).context("--namespace")?;
-    // Register the topics that have a source in this run (walls with a sensor, cameras if on).
-    let sensor_walls: Vec<String> = icfg.force.walls.clone();
-    let cameras_on = icfg.cameras.is_some();
-    let grains_on = icfg.rates.grains_hz > 0.0;
-    let keys: Vec<_> = catalogue
-        .by_direction(Direction::Published)
-        .map(|s| s.key)
-        .filter(|k| match k {
-            TopicKey::WallForce(w) | TopicKey::WallForceSamples(w) | TopicKey::WallImpacts(w) => {
-                sensor_walls.iter().any(|n| n == w.as_str())
-            }
-            TopicKey::CameraImage(_) | TopicKey::CameraInfo(_) => cameras_on,
-            TopicKey::CellGrains => grains_on,
-            _ => true,
-        })
-        // Commands received from the bus are recorded too.
-        .chain(on_bus.then_some(TopicKey::DriveCommand))
-        .collect();
+    let engine = pool.install(|| plan.build_engine())?;
+    let (mut sink, mcap_path) = open_outputs(&plan, args)?;
+    if plan.on_bus && bus.bus_wait_s > 0.0 {
+        std::thread::sleep(std::time::Duration::from_secs_f64(bus.bus_wait_s));
+    }
+    let mut console = Console::new(plan.pace);
+    let outcome = pool.install(|| execute(&plan, engine, &mut sink, &mut console));
+    console.bar.finish_and_clear();
+    let wall_s = console.t_wall.elapsed().as_secs_f64();
+    finish(&plan, &outcome, sink, wall_s, &mcap_path, &args.out)
+}
+
+/// Creates the output folder and the recording, opens the bus and the Rerun taps, and writes
+/// the recording's metadata.
+fn open_outputs(plan: &RunPlan, args: &RunCli) -> Result<(Fanout, PathBuf)> {
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mcap_path = args.out.join(format!("{}.mcap", stem(&args.protocol)));
+    let catalogue = Catalogue::new(&args.bus.namespace).context("--namespace")?;
     let options = bridge::RecorderOptions {
-        chunk_size_bytes: u64::from(rec.chunk_size_kib.max(1)) * 1024,
+        chunk_size_bytes: u64::from(plan.protocol.recording().chunk_size_kib.max(1)) * 1024,
         // zstd's fastest level: the camera frames dominate the bytes and level 3 cost about a
         // quarter of the run's CPU time (docs/decisions/0005-event-driven-engine.md).
         zstd_level: sim_node::record::ZSTD_LEVEL,
         ..bridge::RecorderOptions::default()
     };
-    let transports = sim_node_bus::open_transports(&bus, &catalogue)?;
-    let mut mcap = McapSink::create(&mcap_path, catalogue.clone(), &keys, options)?;
-    for tap in rerun_tap::open(rerun, &catalogue)? {
+    let transports = transports::open_transports(&args.bus, &catalogue)?;
+    let mut mcap = McapSink::create(&mcap_path, catalogue.clone(), &plan.topic_keys(&catalogue), options)?;
+    for tap in rerun_tap::open(&args.rerun, &catalogue)? {
         mcap.add_tap(tap);
     }
     let mut sink = Fanout::new(mcap, transports, catalogue);
-    let mut meta = BTreeMap::new();
-    meta.insert("protocol".into(), proto.name().to_string());
-    meta.insert("protocol_file".into(), path.display().to_string());
-    meta.insert("seed".into(), seed.to_string());
-    meta.insert("engine".into(), kind.name().into());
-    meta.insert("fidelity".into(), fid.into());
-    meta.insert("software_version".into(), env!("CARGO_PKG_VERSION").into());
-    // The cell's fixed dimensions, for 3-D views of the recording (docs/ICD.md).
-    let cell = &cfg.cell;
-    meta.insert("cell_width_x_m".into(), cell.width_x_m.to_string());
-    meta.insert("cell_width_y_m".into(), cell.width_y_m.to_string());
-    meta.insert("cell_vessel_height_m".into(), cell.vessel_height_m.to_string());
-    meta.insert("cell_piston_gap_m".into(), cell.piston_gap_m.to_string());
-    meta.insert("cell_motion".into(), format!("{:?}", cell.motion));
-    meta.insert("pace".into(), pace.name().into());
-    sink.mcap.metadata("spacegrains", meta)?;
-    if on_bus && bus.bus_wait_s > 0.0 {
-        std::thread::sleep(std::time::Duration::from_secs_f64(bus.bus_wait_s));
-    }
+    sink.recording_mut().metadata("spacegrains", plan.metadata(&args.protocol.display().to_string()))?;
+    Ok((sink, mcap_path))
+}
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second Ctrl-C while finishing falls back to the default handler's behaviour.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
-    let duration = until.map_or(proto.duration_s(), |t| t.min(proto.duration_s()));
-    let grains = cfg.grain_count();
-    let t_wall = Instant::now();
-    let bar = ProgressBar::new(1000);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {msg} ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let mut progress = (0u64, 0.0f64);
-    let mut pacing = PacingState::default();
-    // The first of the protocol's own commands that the twin refused: the run stops there.
-    let mut refused: Option<String> = None;
-    let result: Result<(Instrument, bool), anyhow::Error> = pool.install(|| {
-        let mut inst = Instrument::new(engine, icfg, Some((Box::new(g_topic), Box::new(g_engine))), seed)?;
-        inst.start_at_rest();
-        let commands = proto.schedule().commands.clone();
-        let mut next_cmd = 0;
-        // On a bus, chunks end on whole milliseconds of simulated time: the points where the
-        // bus is polled and received commands take effect.
-        let chunk = if on_bus { BUS_CHUNK_S } else { (duration / 200.0).clamp(1e-4, 0.05) };
-        let mut pacer = Pacer::new(pace, inst.time_s());
-        if on_bus || pace == Pace::Realtime {
-            sink.pacing = Some((pace, pacer.state));
+/// The file stem of a protocol path (`run` when it has none).
+fn stem(path: &Path) -> String {
+    path.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string())
+}
+
+/// The console side of a run: the progress bar, and Ctrl-C as a stop request.
+struct Console {
+    bar: ProgressBar,
+    stop: Arc<AtomicBool>,
+    pace: Pace,
+    t_wall: Instant,
+}
+
+impl Console {
+    fn new(pace: Pace) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        {
+            let stop = stop.clone();
+            // A second Ctrl-C while finishing falls back to the default handler's behaviour;
+            // without a handler (another one is installed) Ctrl-C still ends the process.
+            let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
         }
-        let mut interrupted = false;
-        let dt = inst.engine().dt_s();
-        let to_step = |t: f64| (t / dt).round().max(0.0) as u64;
-        let end_step = to_step(duration);
-        while inst.engine().step_index() < end_step {
-            while next_cmd < commands.len() && to_step(commands[next_cmd].t_s) <= inst.engine().step_index() {
-                let applied =
-                    sim_node::run::apply_scheduled(&proto, &commands[next_cmd], &mut inst, &mut sink)?;
-                next_cmd += 1;
-                if let Err(r) = applied {
-                    refused = Some(r.to_string());
-                    return Ok((inst, false));
-                }
-            }
-            sim_node::bus::service_commands(&mut inst, &mut sink)?;
-            let chunk_end = if on_bus {
-                ((inst.time_s() / chunk + 1e-6).floor() + 1.0) * chunk
-            } else {
-                inst.time_s() + chunk
-            };
-            let next_t = commands.get(next_cmd).map_or(duration, |c| c.t_s).min(chunk_end).min(duration);
-            // Always advance at least one step (a target within half a step rounds to now).
-            let next_t = next_t.max(inst.time_s() + dt);
-            inst.run_until(next_t, &mut sink)?;
-            let sim = inst.time_s();
-            progress = (inst.engine().step_index(), sim);
-            pacer.after_chunk(sim);
-            pacing = pacer.state;
-            if sink.pacing.is_some() {
-                sink.pacing = Some((pace, pacing));
-            }
-            let rtf = sim / t_wall.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position((1000.0 * sim / duration) as u64);
-            if pace == Pace::Realtime {
-                bar.set_message(format!(
-                    "t = {sim:.3}/{duration:.3} s  RTF {rtf:.2e}  lag {:.2} s",
-                    pacing.lag_s
-                ));
-            } else {
-                bar.set_message(format!("t = {sim:.3}/{duration:.3} s  RTF {rtf:.2e}"));
-            }
-            if stop.load(Ordering::SeqCst) {
-                interrupted = true;
-                break;
-            }
-        }
-        Ok((inst, interrupted))
-    });
-    bar.finish_and_clear();
-    let wall_s = t_wall.elapsed().as_secs_f64();
-    let (error, interrupted, steps, simulated) = match &result {
-        Ok((inst, intr)) => (None, *intr, inst.engine().step_index(), inst.time_s()),
-        Err(e) => (Some(format!("{e:#}")), false, progress.0, progress.1),
-    };
-    let observations: Vec<Observation> = sink
-        .mcap
-        .science
-        .iter()
-        .map(|s| Observation {
-            t_s: s.t_s,
-            regime: s.regime,
-            ks_z_statistic: s.ks_z,
-            ks_threshold: s.ks_threshold,
-            cluster_z_m: s.cluster_z_m,
-            granular_temperature_j: s.granular_temperature_j,
-            compartment_counts: s.compartments,
-        })
-        .collect();
-    let outcomes = proto.evaluate(&observations);
-    for o in &outcomes {
-        let _ = sink.protocol_event(&ProtocolEventOut {
-            t_s: simulated,
-            kind: if o.passed { ProtocolEvent::CHECK_PASSED } else { ProtocolEvent::CHECK_FAILED },
-            step_index: 0,
-            step_name: o.name.clone(),
-            text: format!("measured {}; expected {}", o.measured, o.expected),
-        });
+        let bar = ProgressBar::new(1000);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {msg} ETA {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Console { bar, stop, pace, t_wall: Instant::now() }
     }
+}
+
+impl RunMonitor for Console {
+    fn progress(&mut self, t_s: f64, duration_s: f64, pacing: &PacingState) {
+        let rtf = t_s / self.t_wall.elapsed().as_secs_f64().max(1e-9);
+        self.bar.set_position((1000.0 * t_s / duration_s) as u64);
+        let lag =
+            if self.pace == Pace::Realtime { format!("  lag {:.2} s", pacing.lag_s) } else { String::new() };
+        self.bar.set_message(format!("t = {t_s:.3}/{duration_s:.3} s  RTF {rtf:.2e}{lag}"));
+    }
+    fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+}
+
+/// Ends a run: the checks, the bus and the recording closed, the report written and printed;
+/// returns the exit code.
+fn finish(
+    plan: &RunPlan,
+    outcome: &RunOutcome,
+    mut sink: Fanout,
+    wall_s: f64,
+    mcap_path: &Path,
+    out: &Path,
+) -> Result<i32> {
+    let outcomes = plan.protocol.evaluate(&outcome.observations);
+    check_events(&mut sink, &outcomes, outcome.simulated_s);
     // Finish the file whatever happened; after a write error (disk full) the recorder has
     // already stopped, and the error that stopped the run is the one to report.
     let (transport_report, bus_error) = sink.shutdown(std::time::Duration::from_secs(2));
     if let Some(e) = &bus_error {
         eprintln!("warning: closing the bus: {e}");
     }
-    let summary = match sink.mcap.finish() {
+    let summary = match sink.recording_mut().finish() {
         Ok(s) => Some(s),
-        Err(e) => {
-            if error.is_none() {
-                eprintln!("error: finishing the recording: {e:#}");
-                return Ok(3);
-            }
-            None
+        Err(e) if outcome.error.is_none() => {
+            eprintln!("error: finishing the recording: {e:#}");
+            return Ok(3);
         }
+        Err(_) => None,
     };
-    let passed = error.is_none() && refused.is_none() && !interrupted && outcomes.iter().all(|o| o.passed);
-    let final_regime = sink
-        .mcap
-        .science
-        .last()
-        .and_then(|s| s.regime)
-        .map_or("unknown".to_string(), |r| r.name().to_string());
-    let report = RunReport {
-        protocol: proto.name().to_string(),
-        seed,
-        fidelity: fid.into(),
-        engine: kind.name().into(),
-        simulated_s: simulated,
-        wall_s,
-        real_time_factor: simulated / wall_s.max(1e-9),
-        grains,
-        steps,
-        final_regime: final_regime.clone(),
-        checks: outcomes.iter().map(|o| serde_json::to_value(o).unwrap_or_default()).collect(),
-        passed,
-        messages: sink.mcap.counts.clone(),
-        recording: mcap_path.display().to_string(),
-        error: error.clone(),
-        refused_command: refused.clone(),
-        pacing: (on_bus || pace == Pace::Realtime).then(|| {
-            serde_json::json!({
-                "pace": pace.name(),
-                "real_time_factor": pacing.real_time_factor,
-                "final_lag_s": pacing.lag_s,
-                "max_lag_s": pacing.max_lag_s,
-                "commands_received": sink.commands_received,
-                "commands_rejected": sink.commands_rejected,
-                "commands_max_per_poll": sink.commands_max_per_poll,
-            })
-        }),
-        transports: transport_report.clone(),
-    };
-    let report_path = out.join(format!("{stem}.json"));
+    let report = run_report(plan, outcome, &outcomes, &sink, transport_report, wall_s, mcap_path);
+    let report_path = out.join(format!("{}.json", stem(Path::new(plan.protocol.source_name()))));
     if let Err(e) = std::fs::write(&report_path, serde_json::to_string_pretty(&report)?) {
         eprintln!("error: writing the report {}: {e}", report_path.display());
     }
-    println!("protocol   {} ({})", proto.name(), path.display());
-    println!(
-        "simulated  {simulated:.3} s of {duration:.3} s, {steps} steps, {grains} grains, {} engine, {fid} fidelity, seed {seed}",
-        kind.name()
-    );
-    println!("wall time  {wall_s:.1} s (real-time factor {:.2e})", report.real_time_factor);
-    println!("regime     {final_regime} at the end");
-    for o in &outcomes {
-        println!(
-            "check      [{}] {}: measured {}; expected {}",
-            if o.passed { "pass" } else { "FAIL" },
-            o.name,
-            o.measured,
-            o.expected
-        );
+    print_summary(plan, &report, &outcomes, summary.as_ref(), sink.command_counts());
+    println!("report     {}", report_path.display());
+    Ok(exit_code(outcome, &report))
+}
+
+/// The exit code of a finished run, with its reason on stderr.
+fn exit_code(outcome: &RunOutcome, report: &RunReport) -> i32 {
+    if let Some(r) = &outcome.refused {
+        println!("refused    {r}");
+        eprintln!("error: the run does not follow its protocol: {r}");
+        return 1;
     }
-    match &summary {
-        Some(summary) => println!(
+    if let Some(e) = &outcome.error {
+        eprintln!("error: the run stopped: {e}");
+        return 3;
+    }
+    if outcome.interrupted {
+        eprintln!("interrupted: the recording was finished cleanly up to t = {:.3} s", outcome.simulated_s);
+        return 130;
+    }
+    if report.passed {
+        0
+    } else {
+        1
+    }
+}
+
+/// The run's summary on stdout.
+fn print_summary(
+    plan: &RunPlan,
+    report: &RunReport,
+    outcomes: &[CheckOutcome],
+    summary: Option<&RecordingSummary>,
+    commands: CommandCounts,
+) {
+    let p = &plan.protocol;
+    println!("protocol   {} ({})", p.name(), p.source_name());
+    println!(
+        "simulated  {:.3} s of {:.3} s, {} steps, {} grains, {} engine, {} fidelity, seed {}",
+        report.simulated_s,
+        plan.duration_s,
+        report.steps,
+        report.grains,
+        report.engine,
+        report.fidelity,
+        report.seed
+    );
+    println!("wall time  {:.1} s (real-time factor {:.2e})", report.wall_s, report.real_time_factor);
+    println!("regime     {} at the end", report.final_regime);
+    for o in outcomes {
+        let verdict = if o.passed { "pass" } else { "FAIL" };
+        println!("check      [{verdict}] {}: measured {}; expected {}", o.name, o.measured, o.expected);
+    }
+    match summary {
+        Some(s) => println!(
             "recording  {} ({} messages on {} topics, {} bytes)",
-            mcap_path.display(),
-            summary.message_count,
-            summary.topics.len(),
-            summary.file_bytes
+            report.recording,
+            s.message_count,
+            s.topics.len(),
+            s.file_bytes
         ),
         None => println!(
             "recording  {} (stopped early: readable up to its last complete chunk)",
-            mcap_path.display()
+            report.recording
         ),
     }
-    for (name, t) in &transport_report {
+    for (name, t) in &report.transports {
         println!(
             "bus        {name}: {} offered, {} sent, {} dropped, {} received",
             t["offered"], t["sent"], t["dropped"], t["received"]
         );
     }
-    if on_bus || pace == Pace::Realtime {
+    if let Some(pacing) = &report.pacing {
         println!(
             "pace       {}: lag {:.2} s at the end (max {:.2} s), {} commands ({} rejected)",
-            pace.name(),
-            pacing.lag_s,
-            pacing.max_lag_s,
-            sink.commands_received,
-            sink.commands_rejected
+            plan.pace.name(),
+            pacing["final_lag_s"].as_f64().unwrap_or(f64::NAN),
+            pacing["max_lag_s"].as_f64().unwrap_or(f64::NAN),
+            commands.received,
+            commands.rejected
         );
     }
-    println!("report     {}", report_path.display());
-    if let Some(r) = &refused {
-        println!("refused    {r}");
-        eprintln!("error: the run does not follow its protocol: {r}");
-        return Ok(1);
-    }
-    if let Some(e) = error {
-        eprintln!("error: the run stopped: {e}");
-        return Ok(3);
-    }
-    if interrupted {
-        eprintln!("interrupted: the recording was finished cleanly up to t = {simulated:.3} s");
-        return Ok(130);
-    }
-    Ok(if passed { 0 } else { 1 })
 }

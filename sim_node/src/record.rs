@@ -20,9 +20,9 @@ use msgs::std_msgs::Header;
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::engine::WallId;
 use crate::instrument::camera::CameraView;
 use crate::instrument::twin::{Output, OutputSink, Piston, SampleSource};
+use granular::WallId;
 
 /// Simulated time (s) → ROS time.
 pub fn ros_time(t_s: f64) -> Time {
@@ -310,8 +310,6 @@ pub struct McapSink {
     pub counts: BTreeMap<String, u64>,
     /// Last log time per topic (monotonic check).
     last_t: HashMap<TopicKey, u64>,
-    /// Protocol observations captured from science samples.
-    pub science: Vec<crate::instrument::science::ScienceSample>,
     /// Receivers of every message written (see [`MessageTap`]).
     taps: Vec<Box<dyn MessageTap>>,
 }
@@ -357,7 +355,6 @@ impl McapSink {
             channels,
             counts: BTreeMap::new(),
             last_t: HashMap::new(),
-            science: Vec::new(),
             taps: Vec::new(),
         })
     }
@@ -420,9 +417,6 @@ impl McapSink {
 
 impl OutputSink for McapSink {
     fn output(&mut self, out: Output) -> Result<()> {
-        if let Output::Science(s) = &out {
-            self.science.push(s.clone());
-        }
         for (key, t_s, bytes) in encode(&out)? {
             self.write(key, t_s, &bytes)?;
         }

@@ -23,9 +23,9 @@
 //! writes every measured impact (CSV) and the pooled z values of each run into DIR.
 #![allow(clippy::unwrap_used)]
 
-use sim_node::diagnostics::{classify_regime, ks_two_sample, CellExtent, RegimeConfig, ZRange};
-use sim_node::engine::{CellPreset, Engine, EngineKind, Fidelity, SimConfig, SoftSphereEngine, WallId};
-use sim_node::event::EventEngine;
+use granular::diagnostics::{classify_regime, ks_two_sample, CellExtent, RegimeConfig, ZRange};
+use granular::event::EventEngine;
+use granular::{CellPreset, Engine, EngineKind, Fidelity, SimConfig, SoftSphereEngine, WallId};
 use sim_node::instrument::twin::{Instrument, InstrumentConfig, Output, OutputSink, Piston};
 
 #[derive(Default)]

@@ -2,11 +2,11 @@
 //! Each test states the analytic or thesis value, its tolerance and the source.
 #![allow(clippy::unwrap_used)]
 
-use nalgebra::Vector3;
-use sim_node::engine::{
+use granular::{
     CellMotion, CellPreset, EngineError, GrainInit, Integrator, SimConfig, SoftSphereEngine, Stiffness,
     WallId,
 };
+use nalgebra::Vector3;
 
 const R: f64 = 0.0005;
 const A: f64 = 0.005;

@@ -3,12 +3,12 @@
 //! ε = 1 in a closed box, exact piston contacts, collapse guard and bad input.
 #![allow(clippy::unwrap_used)]
 
+use granular::event::calendar::EventKind;
+use granular::event::EventEngine;
+use granular::{CellPreset, Engine, EngineError, GrainInit, SimConfig, Stiffness, WallId};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim_node::engine::{CellPreset, Engine, EngineError, GrainInit, SimConfig, Stiffness, WallId};
-use sim_node::event::calendar::EventKind;
-use sim_node::event::EventEngine;
 
 const R: f64 = 0.0005;
 

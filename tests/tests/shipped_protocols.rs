@@ -1,8 +1,8 @@
 //! Every shipped protocol parses, validates and builds an engine configuration (the
-//! protocol crate boundary: recordings → sim_node::protocol → sim_node::engine).
+//! protocol crate boundary: recordings → sim_node::protocol → granular).
 #![allow(clippy::unwrap_used)]
 
-use sim_node::engine::SimConfig;
+use granular::SimConfig;
 use sim_node::protocol::Protocol;
 
 #[test]

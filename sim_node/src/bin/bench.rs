@@ -12,10 +12,10 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use granular::event::EventEngine;
+use granular::{CellPreset, Engine, EngineKind, Fidelity, GrainInit, SimConfig, SoftSphereEngine};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use sim_node::engine::{CellPreset, Engine, EngineKind, Fidelity, GrainInit, SimConfig, SoftSphereEngine};
-use sim_node::event::EventEngine;
 
 /// Time the soft-sphere engine on the main SpaceGrains cell.
 #[derive(Parser, Debug)]

@@ -44,10 +44,10 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::engine::config::PartitionAxis;
-use crate::engine::error::ConfigError;
-use crate::engine::particles::Grains;
-use crate::engine::walls::{PartitionGeom, WallFrame, Walls};
+use granular::model::config::PartitionAxis;
+use granular::model::error::ConfigError;
+use granular::model::particles::Grains;
+use granular::model::walls::{PartitionGeom, WallFrame, Walls};
 
 /// Exposure time at which the nominal grey levels below are reached (s). It is also the
 /// default exposure: 200 µs keeps motion blur under one pixel for the cell's fastest grains at

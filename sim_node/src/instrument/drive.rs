@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{CellMotion, DriveSetting, Engine, PistonDrive, SimConfig};
+use granular::{CellMotion, DriveSetting, Engine, PistonDrive, SimConfig};
 
 /// Which piston(s) a command addresses: the drive's, the protocol's and the wire's
 /// (`spacegrains_msgs/DriveCommand.piston`) one type.
@@ -579,7 +579,7 @@ pub fn apply_wire(
 #[cfg(test)]
 mod wire_tests {
     use super::*;
-    use crate::engine::{CellPreset, SoftSphereEngine};
+    use granular::{CellPreset, SoftSphereEngine};
 
     #[test]
     fn unknown_piston_code_is_rejected_and_changes_nothing() {
@@ -604,7 +604,7 @@ mod tests {
     //! validated against the cell geometry and the motor envelope; a rejected command changes
     //! nothing and says why; frequency is common to both pistons).
     use super::*;
-    use crate::engine::{CellPreset, EngineError, SoftSphereEngine, Walls};
+    use granular::{CellPreset, EngineError, SoftSphereEngine, Walls};
 
     type TestResult = Result<(), EngineError>;
 

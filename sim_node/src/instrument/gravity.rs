@@ -33,8 +33,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::engine::error::ConfigError;
-use crate::engine::pipeline::AccelerationField;
+use granular::model::error::ConfigError;
+use granular::AccelerationField;
 
 /// Standard gravity g₀ (m/s²), the unit of every `_g` field (CGPM 1901 conventional value).
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;

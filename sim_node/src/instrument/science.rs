@@ -3,11 +3,11 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::diagnostics::{
+use granular::diagnostics::{
     caging_summary, classify_regime, cluster_thickness_m, compartment_counts, local_packing_fractions,
     median_z_m, CellExtent, PerGrain, Regime, RegimeConfig, ZRange,
 };
-use crate::engine::{CellMotion, Engine};
+use granular::{CellMotion, Engine};
 
 /// One science sample.
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -13,8 +13,8 @@ use super::camera::{self, CameraConfig, CameraIntrinsics, CameraView, Frame, Sce
 use super::drive::{self, CommandAck, DriveCommand, MotorEnvelope};
 use super::science::{self, ScienceSample};
 #[cfg(test)]
-use crate::engine::SoftSphereEngine;
-use crate::engine::{Engine, EngineError, ImpactEvent, WallId};
+use granular::SoftSphereEngine;
+use granular::{Engine, EngineError, ImpactEvent, WallId};
 
 /// Piston-shaft accelerometer model (PHYSICS.md §3, A25). The thesis gives no numbers: the
 /// sample rate is the twin's default (docs/ICD.md); the shaft/mount is modelled as a servo
@@ -420,7 +420,7 @@ pub struct Instrument {
     grains: Option<Schedule>,
     camera: Option<Schedule>,
     last_command_id: u32,
-    gravity_fn: Option<Box<dyn crate::engine::AccelerationField>>,
+    gravity_fn: Option<Box<dyn granular::AccelerationField>>,
     /// Engine step of the last service point.
     mark: u64,
     /// Reused buffer for the engine's wall impulses.
@@ -455,10 +455,7 @@ impl Instrument {
     pub fn new(
         engine: impl Into<Box<dyn Engine>>,
         cfg: InstrumentConfig,
-        gravity: Option<(
-            Box<dyn crate::engine::AccelerationField>,
-            Box<dyn crate::engine::AccelerationField>,
-        )>,
+        gravity: Option<(Box<dyn granular::AccelerationField>, Box<dyn granular::AccelerationField>)>,
         seed: u64,
     ) -> Result<Self, InstrumentError> {
         let mut engine: Box<dyn Engine> = engine.into();
@@ -798,7 +795,7 @@ impl Instrument {
         }
         if self.drive_state.as_mut().is_some_and(|s| s.due(step)) {
             let w = self.engine.walls();
-            let st = |d: &crate::engine::PistonDrive| {
+            let st = |d: &granular::PistonDrive| {
                 let now = d.setting_at(t);
                 PistonDriveState {
                     amplitude_m: now.amplitude_m,
@@ -872,7 +869,7 @@ mod tests {
     //! the accelerometer against the commanded motion, injected power two ways, and the force
     //! sensor's impulse against the impact events.
     use super::*;
-    use crate::engine::{CellPreset, GrainInit};
+    use granular::{CellPreset, GrainInit};
     use std::collections::HashMap;
     use std::f64::consts::PI;
 

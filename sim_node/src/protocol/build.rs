@@ -15,11 +15,11 @@ use super::types::{
     RecordingOptions, RegimeExpectation, StepAction, TimelineStep,
 };
 use super::Protocol;
-use crate::engine::contact::ContactTable;
-use crate::engine::{
+use crate::instrument::drive::MotorEnvelope;
+use granular::model::contact::ContactTable;
+use granular::{
     BidisperseSetup, CellPreset, ConfigError, EngineKind, Fidelity, Integrator, SimConfig, WallId,
 };
-use crate::instrument::drive::MotorEnvelope;
 
 /// Gravity profile names accepted in `[gravity] profile` (the table itself is checked by
 /// the gravity module).

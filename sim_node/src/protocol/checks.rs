@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::types::{Check, CheckKind, CompartmentState, KsExpectation};
-use crate::diagnostics::regime::Regime;
+use granular::diagnostics::regime::Regime;
 
 /// Sample times are whole engine steps, so a sample meant for the end of a window can land
 /// up to half a step after it: windows are widened by this much (far below any science

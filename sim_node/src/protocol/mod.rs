@@ -55,9 +55,9 @@ pub use types::{
     RecordingOptions, RegimeExpectation, StepAction, TimelineStep,
 };
 
-use crate::engine::{CellPreset, Fidelity, SimConfig};
 use crate::instrument::drive::MotorEnvelope;
 use build::Origin;
+use granular::{CellPreset, Fidelity, SimConfig};
 use spans::guess_field_at_line;
 
 /// A checked experiment protocol (SI units inside). Built only by

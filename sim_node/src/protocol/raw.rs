@@ -26,7 +26,7 @@ pub(crate) struct RawProtocol {
     pub checks: Vec<RawCheck>,
 }
 
-/// Names of [`crate::engine::CellPreset`] as [`crate::engine::CellPreset::name`] spells them.
+/// Names of [`granular::CellPreset`] as [`granular::CellPreset::name`] spells them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub(crate) enum PresetName {

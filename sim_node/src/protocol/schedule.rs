@@ -1,7 +1,7 @@
 //! The timeline as a time-ordered list of drive commands, and the geometry rule every
 //! command must keep over its whole ramp (PHYSICS.md §2.3: L + 2A within the vessel; the
 //! pistons never closer than two grain diameters, 4 R_max, as
-//! [`SimConfig::validate`](crate::engine::SimConfig::validate) requires of the preset). The
+//! [`SimConfig::validate`](granular::SimConfig::validate) requires of the preset). The
 //! gap rule is the drive's: it holds whatever the phases (L − A_bottom − A_top ≥ 4 R_max, with
 //! each A the largest the ramp passes through), so pistons in phase get no more room.
 //!
@@ -19,9 +19,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::types::{PistonSel, StepAction, TimelineStep};
-use crate::engine::contact::reference_speed_mps;
-use crate::engine::{CellMotion, DriveSetting, PistonDrive, SimConfig};
 use crate::instrument::drive::{self, CellLimits, CommandField, DriveCommand, MotorEnvelope};
+use granular::model::contact::reference_speed_mps;
+use granular::{CellMotion, DriveSetting, PistonDrive, SimConfig};
 
 /// A drive command drawn from a drive plan (timeline) at simulated time `t_s`; fields as
 /// the ICD's `DriveCommand`, SI units.
@@ -97,7 +97,7 @@ struct Geometry {
 impl Geometry {
     fn of(cfg: &SimConfig) -> Self {
         let c = &cfg.cell;
-        let set = |p: &crate::engine::PistonConfig| DriveSetting {
+        let set = |p: &granular::PistonConfig| DriveSetting {
             amplitude_m: p.amplitude_m,
             frequency_hz: c.frequency_hz,
             phase_rad: p.phase_rad,

@@ -4,9 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::type_complexity)]
 
 use super::*;
-use crate::diagnostics::models::asymmetric_cluster_position_m;
-use crate::diagnostics::regime::Regime;
-use crate::engine::{CellPreset, Fidelity, Integrator, WallId};
+use granular::diagnostics::models::asymmetric_cluster_position_m;
+use granular::diagnostics::regime::Regime;
+use granular::{CellPreset, Fidelity, Integrator, WallId};
 
 const PROTOCOLS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../recordings/protocols");
 
@@ -539,9 +539,9 @@ fn engine_kind_is_read_and_checked() {
     let p = Protocol::from_toml_str(&minimal(""), "t").unwrap();
     assert_eq!(p.engine().kind, None);
     let p = Protocol::from_toml_str(&minimal("[engine]\nkind = \"event\"\n"), "t").unwrap();
-    assert_eq!(p.engine().kind, Some(crate::engine::EngineKind::Event));
+    assert_eq!(p.engine().kind, Some(granular::EngineKind::Event));
     let p = Protocol::from_toml_str(&minimal("[engine]\nkind = \"dem\"\n"), "t").unwrap();
-    assert_eq!(p.engine().kind, Some(crate::engine::EngineKind::Dem));
+    assert_eq!(p.engine().kind, Some(granular::EngineKind::Dem));
     let text = minimal("[engine]\nkind = \"lammps\"\n");
     let e = err(&text);
     assert_eq!((e.field(), e.line()), (Some("engine.kind"), Some(line_of(&text, "lammps"))), "{e}");

@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::diagnostics::regime::Regime;
-use crate::engine::{EngineKind, Fidelity, Integrator, WallId};
+use granular::diagnostics::regime::Regime;
+use granular::{EngineKind, Fidelity, Integrator, WallId};
 
 pub use crate::instrument::drive::PistonSel;
 

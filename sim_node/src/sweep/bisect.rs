@@ -8,8 +8,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::grid::{run_points, PointResult, SweepPoint};
-use crate::validation::setup::RunSetup;
-use crate::validation::ValidationError;
+use crate::study::setup::RunSetup;
+use crate::study::StudyError;
 
 /// The `[bisect]` section of a sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -75,9 +75,9 @@ pub fn bisect(
     jobs: usize,
     max_wall_s: Option<f64>,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<BisectOutcome, ValidationError> {
+) -> Result<BisectOutcome, StudyError> {
     if spec.n_lo == 0 || spec.n_hi <= spec.n_lo || spec.resolution == 0 {
-        return Err(ValidationError::invalid(
+        return Err(StudyError::invalid(
             "bisect",
             format!("n_lo = {}, n_hi = {}, resolution = {}", spec.n_lo, spec.n_hi, spec.resolution),
             "need 0 < n_lo < n_hi and resolution ≥ 1",
@@ -116,8 +116,8 @@ pub fn bisect(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::validation::setup::{CellKind, FidelityName, RunObservables};
-    use crate::validation::write_atomic;
+    use crate::study::setup::{CellKind, FidelityName, RunObservables};
+    use crate::study::write_atomic;
 
     fn observables(n: usize, regime: &str) -> RunObservables {
         RunObservables {
@@ -128,7 +128,7 @@ mod tests {
             t_z: 0.0,
             t_xy: 0.0,
             ks_threshold: 1.628,
-            ks_classes: crate::diagnostics::CALIBRATED_CLASSES,
+            ks_classes: granular::diagnostics::CALIBRATED_CLASSES,
             central_density_ratio: 1.0,
             cluster_fraction: 0.0,
             cluster_packing_fraction: 0.0,

@@ -21,8 +21,8 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use super::bisect::BisectSpec;
-use crate::validation::setup::{RunObservables, RunSetup};
-use crate::validation::{read_text, write_atomic, ValidationError};
+use crate::study::setup::{RunObservables, RunSetup};
+use crate::study::{read_text, write_atomic, StudyError};
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -68,14 +68,12 @@ pub struct PointResult {
 
 impl SweepSpec {
     /// Reads a sweep file.
-    pub fn load(path: &Path) -> Result<SweepSpec, ValidationError> {
+    pub fn load(path: &Path) -> Result<SweepSpec, StudyError> {
         let text = read_text(path)?;
-        let spec: SweepSpec = toml::from_str(&text).map_err(|e| ValidationError::Parse {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let spec: SweepSpec = toml::from_str(&text)
+            .map_err(|e| StudyError::Parse { path: path.display().to_string(), message: e.to_string() })?;
         if spec.grid.is_empty() == spec.bisect.is_none() {
-            return Err(ValidationError::Parse {
+            return Err(StudyError::Parse {
                 path: path.display().to_string(),
                 message: "give either [grid] axes or a [bisect] section, not both or neither".into(),
             });
@@ -83,7 +81,7 @@ impl SweepSpec {
         if spec.name.is_empty()
             || !spec.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
         {
-            return Err(ValidationError::Parse {
+            return Err(StudyError::Parse {
                 path: path.display().to_string(),
                 message: format!("name = \"{}\": letters, digits, '-' and '_' only", spec.name),
             });
@@ -93,10 +91,10 @@ impl SweepSpec {
     }
 
     /// The grid's points in a fixed order (last axis fastest; axes sorted by name).
-    pub fn points(&self) -> Result<Vec<SweepPoint>, ValidationError> {
+    pub fn points(&self) -> Result<Vec<SweepPoint>, StudyError> {
         let axes: Vec<(&String, &Vec<f64>)> = self.grid.iter().collect();
         if let Some((name, _)) = axes.iter().find(|(_, v)| v.is_empty()) {
-            return Err(ValidationError::invalid(&format!("grid.{name}"), "[]", "needs at least one value"));
+            return Err(StudyError::invalid(&format!("grid.{name}"), "[]", "needs at least one value"));
         }
         let total: usize = axes.iter().map(|(_, v)| v.len()).product();
         let mut out = Vec::with_capacity(total);
@@ -115,7 +113,7 @@ impl SweepSpec {
 }
 
 /// The base with `params` applied (`eta`/`phi` last, since they depend on R and the cell).
-pub fn apply(base: &RunSetup, params: &BTreeMap<String, f64>) -> Result<RunSetup, ValidationError> {
+pub fn apply(base: &RunSetup, params: &BTreeMap<String, f64>) -> Result<RunSetup, StudyError> {
     let mut s = base.clone();
     for (k, v) in params.iter().filter(|(k, _)| *k != "eta" && *k != "phi") {
         s.set(k, *v)?;
@@ -138,16 +136,12 @@ pub fn load_point(dir: &Path, point: &SweepPoint) -> Option<PointResult> {
     let text = std::fs::read_to_string(point_path(dir, &point.key)).ok()?;
     let r: PointResult = serde_json::from_str(&text).ok()?;
     // A point whose statistics used another number of KS classes is stale: run it again.
-    (r.setup == point.setup && r.observables.ks_classes == crate::diagnostics::CALIBRATED_CLASSES)
+    (r.setup == point.setup && r.observables.ks_classes == granular::diagnostics::CALIBRATED_CLASSES)
         .then_some(r)
 }
 
 /// Runs one point and writes its file; `max_wall_s` as in [`RunSetup::run_limited`].
-pub fn run_point(
-    dir: &Path,
-    point: &SweepPoint,
-    max_wall_s: Option<f64>,
-) -> Result<PointResult, ValidationError> {
+pub fn run_point(dir: &Path, point: &SweepPoint, max_wall_s: Option<f64>) -> Result<PointResult, StudyError> {
     let observables = point.setup.run_limited(max_wall_s)?;
     let finished_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -161,7 +155,7 @@ pub fn run_point(
         finished_unix_s,
     };
     let json = serde_json::to_vec_pretty(&r)
-        .map_err(|e| ValidationError::Parse { path: point.key.clone(), message: e.to_string() })?;
+        .map_err(|e| StudyError::Parse { path: point.key.clone(), message: e.to_string() })?;
     write_atomic(&point_path(dir, &point.key), &json)?;
     Ok(r)
 }
@@ -175,7 +169,7 @@ pub fn run_points(
     jobs: usize,
     max_wall_s: Option<f64>,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<(Vec<PointResult>, usize), ValidationError> {
+) -> Result<(Vec<PointResult>, usize), StudyError> {
     let mut results: Vec<Option<PointResult>> = points.iter().map(|p| load_point(dir, p)).collect();
     let done = results.iter().filter(|r| r.is_some()).count();
     if done > 0 {
@@ -183,7 +177,7 @@ pub fn run_points(
     }
     let todo: Vec<usize> = (0..points.len()).filter(|&i| results[i].is_none()).collect();
     let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<(usize, Result<PointResult, ValidationError>)>> = Mutex::new(Vec::new());
+    let slots: Mutex<Vec<(usize, Result<PointResult, StudyError>)>> = Mutex::new(Vec::new());
     let workers = jobs.max(1).min(todo.len().max(1));
     std::thread::scope(|scope| {
         for w in 0..workers {
@@ -222,7 +216,7 @@ pub fn run_points(
                 slots
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
-                    .push((usize::MAX, Err(ValidationError::Io { path: "worker thread".into(), source: e })));
+                    .push((usize::MAX, Err(StudyError::Io { path: "worker thread".into(), source: e })));
             }
         }
     });
@@ -238,7 +232,7 @@ pub fn run_points(
 
 /// Collects the point files of a sweep directory into `results.csv` and `results.json`;
 /// returns the results and the keys still missing.
-pub fn merge(dir: &Path) -> Result<(Vec<PointResult>, Vec<String>), ValidationError> {
+pub fn merge(dir: &Path) -> Result<(Vec<PointResult>, Vec<String>), StudyError> {
     let spec = SweepSpec::load(&dir.join("sweep.toml"))?;
     let points: Vec<SweepPoint> = if spec.grid.is_empty() {
         // A bisection: whatever points it evaluated.
@@ -298,14 +292,14 @@ pub fn merge(dir: &Path) -> Result<(Vec<PointResult>, Vec<String>), ValidationEr
     }
     write_atomic(&dir.join("results.csv"), csv.as_bytes())?;
     let json = serde_json::to_vec_pretty(&found)
-        .map_err(|e| ValidationError::Parse { path: "results.json".into(), message: e.to_string() })?;
+        .map_err(|e| StudyError::Parse { path: "results.json".into(), message: e.to_string() })?;
     write_atomic(&dir.join("results.json"), &json)?;
     Ok((found, missing))
 }
 
 /// Writes the spec into `dir/sweep.toml` (the copy `resume`, `point` and `merge` read).
-pub fn write_spec(dir: &Path, spec: &SweepSpec) -> Result<(), ValidationError> {
+pub fn write_spec(dir: &Path, spec: &SweepSpec) -> Result<(), StudyError> {
     let text = toml::to_string_pretty(spec)
-        .map_err(|e| ValidationError::Parse { path: "sweep.toml".into(), message: e.to_string() })?;
+        .map_err(|e| StudyError::Parse { path: "sweep.toml".into(), message: e.to_string() })?;
     write_atomic(&dir.join("sweep.toml"), text.as_bytes())
 }

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use super::grid::{write_spec, SweepSpec};
-use crate::validation::{write_atomic, ValidationError};
+use crate::study::{write_atomic, StudyError};
 
 /// What the export wrote.
 #[derive(Clone, Debug, PartialEq)]
@@ -27,9 +27,9 @@ fn quote(s: &str) -> String {
 
 /// Writes `sweep.toml`, `sweep.sbatch`, `merge.sbatch` and `submit.sh` into `dir`; the
 /// scripts call `sim_node` at `exe` (overridable with `$SIM_NODE` at submission).
-pub fn export(dir: &Path, spec: &SweepSpec, exe: &Path) -> Result<SlurmExport, ValidationError> {
+pub fn export(dir: &Path, spec: &SweepSpec, exe: &Path) -> Result<SlurmExport, StudyError> {
     if spec.bisect.is_some() {
-        return Err(ValidationError::invalid(
+        return Err(StudyError::invalid(
             "bisect",
             &spec.name,
             "a bisection runs one point after the other and cannot be a job array; export a [grid] instead",
@@ -42,9 +42,9 @@ pub fn export(dir: &Path, spec: &SweepSpec, exe: &Path) -> Result<SlurmExport, V
     }
     // Twice the estimate for slower nodes, at least ten minutes.
     let time_limit_s = ((2.0 * worst_core_s).ceil() as u64).max(600);
-    std::fs::create_dir_all(dir.join("logs")).map_err(|e| ValidationError::io(dir, e))?;
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| StudyError::io(dir, e))?;
     write_spec(dir, spec)?;
-    let abs = std::fs::canonicalize(dir).map_err(|e| ValidationError::io(dir, e))?;
+    let abs = std::fs::canonicalize(dir).map_err(|e| StudyError::io(dir, e))?;
     let d = abs.display().to_string();
     let exe_q = quote(&exe.display().to_string());
     let array = format!(

@@ -20,8 +20,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::measure::Measure;
-use super::{read_text, ValidationError};
-use crate::engine::EngineKind;
+use crate::study::{read_text, StudyError};
+use granular::EngineKind;
 
 /// One validation case.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -176,21 +176,19 @@ impl Expectation {
 
 impl Case {
     /// Reads and checks a case file.
-    pub fn load(path: &Path) -> Result<Case, ValidationError> {
+    pub fn load(path: &Path) -> Result<Case, StudyError> {
         let text = read_text(path)?;
-        let case: Case = toml::from_str(&text).map_err(|e| ValidationError::Parse {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let case: Case = toml::from_str(&text)
+            .map_err(|e| StudyError::Parse { path: path.display().to_string(), message: e.to_string() })?;
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
         if case.id != stem {
-            return Err(ValidationError::Parse {
+            return Err(StudyError::Parse {
                 path: path.display().to_string(),
                 message: format!("id = \"{}\" must equal the file name \"{stem}\"", case.id),
             });
         }
         if case.expect.is_empty() {
-            return Err(ValidationError::Parse {
+            return Err(StudyError::Parse {
                 path: path.display().to_string(),
                 message: "no [[expect]] entry: a case must compare something".into(),
             });
@@ -203,7 +201,7 @@ impl Case {
                 _ => false,
             };
             if !ok {
-                return Err(ValidationError::Parse {
+                return Err(StudyError::Parse {
                     path: path.display().to_string(),
                     message: format!(
                         "expect.{}: tolerance {} does not fit thesis value {}",
@@ -219,7 +217,7 @@ impl Case {
     /// case's own `engine`: every run gets that engine. A case run with another engine than
     /// its file says is a different case: its id (so its result file and its `work/` folder)
     /// gets the suffix `@<engine>`, and the DEM results of the file are never overwritten.
-    pub fn resolved(&self, engine_override: Option<EngineKind>) -> Result<Case, ValidationError> {
+    pub fn resolved(&self, engine_override: Option<EngineKind>) -> Result<Case, StudyError> {
         let mut c = self.clone();
         let own = self.engine;
         if let Some(k) = engine_override {
@@ -229,9 +227,9 @@ impl Case {
             }
         }
         if let Some(k) = engine_override.or(own) {
-            c.measure.set_engine(k).map_err(|reason| {
-                ValidationError::invalid(&format!("{}: engine", self.id), k.name(), &reason)
-            })?;
+            c.measure
+                .set_engine(k)
+                .map_err(|reason| StudyError::invalid(&format!("{}: engine", self.id), k.name(), &reason))?;
             if engine_override.is_some() {
                 c.engine = Some(k);
             }
@@ -240,11 +238,11 @@ impl Case {
     }
 
     /// Every `*.toml` case in `dir`, sorted by target then id.
-    pub fn load_dir(dir: &Path) -> Result<Vec<Case>, ValidationError> {
-        let entries = std::fs::read_dir(dir).map_err(|e| ValidationError::io(dir, e))?;
+    pub fn load_dir(dir: &Path) -> Result<Vec<Case>, StudyError> {
+        let entries = std::fs::read_dir(dir).map_err(|e| StudyError::io(dir, e))?;
         let mut cases = Vec::new();
         for entry in entries {
-            let path = entry.map_err(|e| ValidationError::io(dir, e))?.path();
+            let path = entry.map_err(|e| StudyError::io(dir, e))?.path();
             if path.extension().is_some_and(|x| x == "toml") {
                 cases.push(Case::load(&path)?);
             }

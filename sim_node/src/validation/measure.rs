@@ -19,15 +19,15 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use super::setup::{CellKind, FidelityName, RunObservables, RunSetup, PARTICLE_STEPS_PER_CORE_S};
-use super::ValidationError;
-use crate::diagnostics::{
+use crate::study::setup::{CellKind, FidelityName, RunObservables, RunSetup, PARTICLE_STEPS_PER_CORE_S};
+use crate::study::StudyError;
+use crate::sweep::bisect::{bisect, evaluations_needed, BisectSpec};
+use crate::sweep::grid::{apply, run_points, SweepPoint};
+use granular::diagnostics::{
     clustering_criterion_f, clustering_criterion_minimum, kolmogorov_quantile, mean_piston_distance_m,
     phi_star, xi, HaffCooling, PistonCell, PHI_CAGE, PHI_RLP, R0_OVER_R,
 };
-use crate::engine::{CellPreset, EngineKind, GrainInit, SoftSphereEngine, Stiffness, WallId};
-use crate::sweep::bisect::{bisect, evaluations_needed, BisectSpec};
-use crate::sweep::grid::{apply, run_points, SweepPoint};
+use granular::{CellPreset, EngineKind, GrainInit, SoftSphereEngine, Stiffness, WallId};
 
 /// How a case is measured (`[measure]` of a case file; `kind` picks the variant).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -212,7 +212,7 @@ impl Measure {
     }
 
     /// Estimated single-core cost (s).
-    pub fn estimated_core_s(&self) -> Result<f64, ValidationError> {
+    pub fn estimated_core_s(&self) -> Result<f64, StudyError> {
         Ok(match self {
             Measure::BinaryCollision { .. } | Measure::AnalyticConstants => 0.1,
             Measure::Runs { runs } => {
@@ -242,7 +242,7 @@ impl Measure {
             Measure::Haff { side_mm, radius_mm, phi, v0_m_s, duration_over_tau, fidelity, .. } => {
                 let (cfg, n, _) = haff_config(*side_mm, *radius_mm, *phi, *v0_m_s, 0.0, *fidelity, 0)?;
                 let tau = haff_thesis_tau(n, *side_mm, *radius_mm, *v0_m_s)?;
-                let dt = crate::engine::ContactTable::from_config(&cfg).min_contact_time_s()
+                let dt = granular::ContactTable::from_config(&cfg).min_contact_time_s()
                     / cfg.integration.steps_per_contact;
                 n as f64 * duration_over_tau * tau / dt / PARTICLE_STEPS_PER_CORE_S
             }
@@ -254,7 +254,7 @@ impl Measure {
         &self,
         ctx: &MeasureContext,
         progress: &(dyn Fn(&str) + Sync),
-    ) -> Result<Measurement, ValidationError> {
+    ) -> Result<Measurement, StudyError> {
         match self {
             Measure::BinaryCollision { fidelity } => binary_collision(*fidelity),
             Measure::AnalyticConstants => analytic_constants(),
@@ -360,7 +360,7 @@ impl Measure {
     }
 }
 
-fn threshold_cost(base: &RunSetup, spec: &BisectSpec) -> Result<f64, ValidationError> {
+fn threshold_cost(base: &RunSetup, spec: &BisectSpec) -> Result<f64, StudyError> {
     let mut mid = base.clone();
     mid.n = (spec.n_lo + spec.n_hi) / 2;
     Ok(mid.estimated_core_s()? * evaluations_needed(spec) as f64)
@@ -438,7 +438,7 @@ fn threshold_into(
     spec: &BisectSpec,
     ctx: &MeasureContext,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<(), ValidationError> {
+) -> Result<(), StudyError> {
     let out = bisect(&ctx.work_dir, base, spec, ctx.jobs, ctx.max_run_wall_s, progress)?;
     let suffix = if label.is_empty() { String::new() } else { format!(".{label}") };
     let n_c = out.threshold_n();
@@ -491,7 +491,7 @@ fn grain(pos: [f64; 3], vel: [f64; 3]) -> GrainInit {
 }
 
 /// Target 1 on set-S grains (R = 0.5 mm, A = 5 mm, f = 10 Hz, ε = 0.9).
-fn binary_collision(fidelity: FidelityName) -> Result<Measurement, ValidationError> {
+fn binary_collision(fidelity: FidelityName) -> Result<Measurement, StudyError> {
     let mut cfg = CellPreset::set_s(2).config();
     cfg.integration.steps_per_contact = fidelity.fidelity().steps_per_contact();
     let r = cfg.species[0].radius_m;
@@ -561,7 +561,7 @@ fn binary_collision(fidelity: FidelityName) -> Result<Measurement, ValidationErr
 }
 
 /// Target 2.
-fn analytic_constants() -> Result<Measurement, ValidationError> {
+fn analytic_constants() -> Result<Measurement, StudyError> {
     let mut m = Measurement { fidelity: "analytic".into(), ..Default::default() };
     let nan = f64::NAN;
     m.numbers.insert("xi_0_9".into(), xi(0.9).unwrap_or(nan));
@@ -589,12 +589,12 @@ fn haff_config(
     friction: f64,
     fidelity: FidelityName,
     seed: u64,
-) -> Result<(crate::engine::SimConfig, usize, f64), ValidationError> {
+) -> Result<(granular::SimConfig, usize, f64), StudyError> {
     if !(phi > 0.0 && phi < 0.3) {
-        return Err(ValidationError::invalid("phi", phi, "must lie in (0, 0.3)"));
+        return Err(StudyError::invalid("phi", phi, "must lie in (0, 0.3)"));
     }
     if !(v0 > 0.0 && v0.is_finite()) {
-        return Err(ValidationError::invalid("v0_m_s", v0, "must be > 0"));
+        return Err(StudyError::invalid("v0_m_s", v0, "must be > 0"));
     }
     let (l, r) = (side_mm * 1e-3, radius_mm * 1e-3);
     let v_g = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
@@ -615,7 +615,7 @@ fn haff_config(
     Ok((c, n, l.powi(3)))
 }
 
-fn haff_thesis_tau(n: usize, side_mm: f64, radius_mm: f64, v0: f64) -> Result<f64, ValidationError> {
+fn haff_thesis_tau(n: usize, side_mm: f64, radius_mm: f64, v0: f64) -> Result<f64, StudyError> {
     Ok(HaffCooling::new(v0, 0.9, n as f64 / (side_mm * 1e-3).powi(3), radius_mm * 1e-3)?.tau_h_s())
 }
 
@@ -636,12 +636,12 @@ fn haff(
     duration_over_tau: f64,
     fidelity: FidelityName,
     seed: u64,
-) -> Result<Measurement, ValidationError> {
+) -> Result<Measurement, StudyError> {
     let (cfg, n, volume) = haff_config(side_mm, radius_mm, phi, v0, friction, fidelity, seed)?;
     let eps = cfg.material.restitution;
     let mut e = SoftSphereEngine::new(cfg)?;
     let sigma = v0 * (std::f64::consts::PI / 8.0).sqrt();
-    let normal = Normal::new(0.0, sigma).map_err(|_| ValidationError::invalid("v0_m_s", v0, "bad speed"))?;
+    let normal = Normal::new(0.0, sigma).map_err(|_| StudyError::invalid("v0_m_s", v0, "bad speed"))?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4AFF);
     let mut vel: Vec<Vector3<f64>> = (0..n)
         .map(|_| Vector3::new(normal.sample(&mut rng), normal.sample(&mut rng), normal.sample(&mut rng)))

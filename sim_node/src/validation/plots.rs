@@ -8,8 +8,8 @@ use plotters::prelude::*;
 
 use super::measure::Series;
 use super::runner::{engine_name, CaseResult};
-use super::ValidationError;
-use crate::diagnostics::{clustering_criterion_f, FalconFrontierFit, PistonCell};
+use crate::study::StudyError;
+use granular::diagnostics::{clustering_criterion_f, FalconFrontierFit, PistonCell};
 
 /// A figure written for the report.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,7 +54,7 @@ fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     position: SeriesLabelPosition,
     name: &str,
-) -> Result<(), ValidationError> {
+) -> Result<(), StudyError> {
     chart
         .configure_series_labels()
         .position(position)
@@ -65,8 +65,8 @@ fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(|e| err(name, e))
 }
 
-fn err(name: &str, e: impl std::fmt::Debug) -> ValidationError {
-    ValidationError::Plot { name: name.to_string(), message: format!("{e:?}") }
+fn err(name: &str, e: impl std::fmt::Debug) -> StudyError {
+    StudyError::Plot { name: name.to_string(), message: format!("{e:?}") }
 }
 
 /// The series `name` of the target's results made by the event engine (`event`) or not.
@@ -101,7 +101,7 @@ fn marker(c: RGBColor, event: bool) -> ShapeStyle {
 }
 
 /// Draws every figure into `dir`.
-pub fn draw_all(dir: &Path, results: &[CaseResult]) -> Result<Vec<Figure>, ValidationError> {
+pub fn draw_all(dir: &Path, results: &[CaseResult]) -> Result<Vec<Figure>, StudyError> {
     Ok(vec![
         regime_map(dir, results)?,
         threshold_law(dir, results)?,
@@ -111,7 +111,7 @@ pub fn draw_all(dir: &Path, results: &[CaseResult]) -> Result<Vec<Figure>, Valid
     ])
 }
 
-fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
+fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, StudyError> {
     let name = "regime_map.png";
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();
@@ -215,7 +215,7 @@ fn regime_map(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationEr
     })
 }
 
-fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
+fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, StudyError> {
     let name = "threshold_phi_law.png";
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();
@@ -280,7 +280,7 @@ fn threshold_law(dir: &Path, results: &[CaseResult]) -> Result<Figure, Validatio
     })
 }
 
-fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
+fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, StudyError> {
     let name = "cluster_position.png";
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();
@@ -336,7 +336,7 @@ fn cluster_position(dir: &Path, results: &[CaseResult]) -> Result<Figure, Valida
     })
 }
 
-fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
+fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, StudyError> {
     let name = "maxwell_occupancy.png";
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();
@@ -402,7 +402,7 @@ fn maxwell(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError
     })
 }
 
-fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, ValidationError> {
+fn haff(dir: &Path, results: &[CaseResult]) -> Result<Figure, StudyError> {
     let name = "haff_cooling.png";
     let path = dir.join(name);
     let root = BitMapBackend::new(&path, (900, 650)).into_drawing_area();

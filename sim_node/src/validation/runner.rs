@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::case::{fmt_num, Case, ThesisValue};
 use super::measure::{MeasureContext, Measurement};
-use super::{write_atomic, ValidationError};
-use crate::engine::EngineKind;
+use crate::study::{write_atomic, StudyError};
+use granular::EngineKind;
 
 /// Outcome of a case.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -88,7 +88,7 @@ pub struct CaseResult {
     pub case_json: String,
     /// Number of KS classes k of the regime tests (results written before k was calibrated
     /// read as 100 and are not reused).
-    #[serde(default = "crate::diagnostics::ks::uncalibrated_classes")]
+    #[serde(default = "granular::diagnostics::ks::uncalibrated_classes")]
     pub ks_classes: usize,
 }
 
@@ -139,12 +139,12 @@ pub fn run_case(
     case: &Case,
     opts: &RunOptions,
     progress: &(dyn Fn(&str) + Sync),
-) -> Result<CaseResult, ValidationError> {
+) -> Result<CaseResult, StudyError> {
     let resolved = case.resolved(opts.engine)?;
     let case = &resolved;
     let result_path = opts.out_dir.join("results").join(format!("{}.json", case.id));
     let case_json = serde_json::to_string(case)
-        .map_err(|e| ValidationError::Parse { path: case.id.clone(), message: e.to_string() })?;
+        .map_err(|e| StudyError::Parse { path: case.id.clone(), message: e.to_string() })?;
     if opts.reuse {
         if let Some(r) = std::fs::read_to_string(&result_path)
             .ok()
@@ -152,7 +152,7 @@ pub fn run_case(
         {
             if r.status != CaseStatus::NotRun
                 && r.case_json == case_json
-                && r.ks_classes == crate::diagnostics::CALIBRATED_CLASSES
+                && r.ks_classes == granular::diagnostics::CALIBRATED_CLASSES
             {
                 progress(&format!("{}: reusing {}", case.id, result_path.display()));
                 return Ok(r);
@@ -175,13 +175,13 @@ pub fn run_case(
         deviations: case.deviations.clone(),
         reason: None,
         case_json,
-        ks_classes: crate::diagnostics::CALIBRATED_CLASSES,
+        ks_classes: granular::diagnostics::CALIBRATED_CLASSES,
     };
     if estimated_core_s > opts.budget_core_s {
         let rate = if result.engine == "event" {
-            format!("{:.0} grain-s/s (event engine)", super::setup::EVENT_GRAIN_S_PER_CORE_S)
+            format!("{:.0} grain-s/s (event engine)", crate::study::setup::EVENT_GRAIN_S_PER_CORE_S)
         } else {
-            format!("{:.0e} particle-steps/s", super::setup::PARTICLE_STEPS_PER_CORE_S)
+            format!("{:.0e} particle-steps/s", crate::study::setup::PARTICLE_STEPS_PER_CORE_S)
         };
         result.reason = Some(format!(
             "estimated {} of one core at {rate} (budget {} s)",
@@ -218,10 +218,8 @@ pub fn run_case(
         }
         result.wall_s = started.elapsed().as_secs_f64();
     }
-    let json = serde_json::to_vec_pretty(&result).map_err(|e| ValidationError::Parse {
-        path: result_path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let json = serde_json::to_vec_pretty(&result)
+        .map_err(|e| StudyError::Parse { path: result_path.display().to_string(), message: e.to_string() })?;
     write_atomic(&result_path, &json)?;
     Ok(result)
 }

@@ -1,7 +1,7 @@
-//! The engine interface the instrument drives: the soft-sphere DEM engine
-//! ([`super::SoftSphereEngine`]) and the event-driven hard-sphere engine
-//! ([`crate::event::EventEngine`]) both implement [`Engine`], so the instrument, its sensors
-//! and the recording do not know which one runs.
+//! The engine interface the instrument drives, and the types both engines share: the
+//! soft-sphere DEM engine (`crate::dem::SoftSphereEngine`) and the event-driven hard-sphere
+//! engine (`crate::event::EventEngine`) both implement [`Engine`], so the instrument, its
+//! sensors and the recording do not know which one runs. This module knows neither engine.
 //!
 //! Time advances in whole *steps* of [`Engine::dt_s`]: the soft-sphere engine's integration
 //! step, and for the event engine the same step used as a clock tick (the events themselves
@@ -15,8 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::config::SimConfig;
 use super::error::EngineError;
 use super::particles::Grains;
-use super::pipeline::{AccelerationField, ImpactEvent, SoftSphereEngine, WallContact};
-use super::walls::{WallFrame, Walls};
+use super::walls::{WallFrame, WallId, Walls};
 
 /// Which engine runs a cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -91,67 +90,75 @@ pub trait Engine: Send {
     }
 }
 
-impl Engine for SoftSphereEngine {
-    fn kind(&self) -> EngineKind {
-        EngineKind::Dem
-    }
-    fn config(&self) -> &SimConfig {
-        SoftSphereEngine::config(self)
-    }
-    fn dt_s(&self) -> f64 {
-        SoftSphereEngine::dt_s(self)
-    }
-    fn step_index(&self) -> u64 {
-        SoftSphereEngine::step_index(self)
-    }
-    fn time_s(&self) -> f64 {
-        SoftSphereEngine::time_s(self)
-    }
-    fn run_steps(&mut self, n: u64) -> Result<(), EngineError> {
-        SoftSphereEngine::run_steps(self, n)
-    }
-    fn grains(&self) -> &Grains {
-        SoftSphereEngine::grains(self)
-    }
-    fn walls(&self) -> &Walls {
-        SoftSphereEngine::walls(self)
-    }
-    fn walls_mut(&mut self) -> &mut Walls {
-        SoftSphereEngine::walls_mut(self)
-    }
-    fn wall_frame(&self) -> WallFrame {
-        SoftSphereEngine::wall_frame(self)
-    }
-    fn set_gravity(&mut self, field: Box<dyn AccelerationField>) {
-        SoftSphereEngine::set_gravity(self, field)
-    }
-    fn take_wall_impulses_ns(&mut self, out: &mut Vec<Vector3<f64>>) {
-        SoftSphereEngine::take_wall_impulses_ns(self, out)
-    }
-    fn drain_impacts(&mut self) -> Vec<ImpactEvent> {
-        SoftSphereEngine::drain_impacts(self)
-    }
-    fn impacts_dropped(&self) -> u64 {
-        SoftSphereEngine::impacts_dropped(self)
-    }
-    fn wall_contacts(&self) -> &[WallContact] {
-        SoftSphereEngine::wall_contacts(self)
-    }
-    fn kinetic_energy_j(&self) -> f64 {
-        SoftSphereEngine::kinetic_energy_j(self)
+/// A time-dependent external acceleration g(t) applied to every grain (gravity profiles,
+/// g-jitter). Must be a pure function of time so runs stay deterministic.
+pub trait AccelerationField: Send + Sync {
+    /// Acceleration (m/s²) in the cell frame at simulated time `t_s`.
+    fn acceleration_mps2(&self, t_s: f64) -> Vector3<f64>;
+}
+
+impl<F: Fn(f64) -> Vector3<f64> + Send + Sync> AccelerationField for F {
+    fn acceleration_mps2(&self, t_s: f64) -> Vector3<f64> {
+        self(t_s)
     }
 }
 
-impl From<SoftSphereEngine> for Box<dyn Engine> {
-    fn from(e: SoftSphereEngine) -> Self {
-        Box::new(e)
+/// Zero external acceleration: microgravity as in every production run of the thesis.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoGravity;
+
+impl AccelerationField for NoGravity {
+    fn acceleration_mps2(&self, _t_s: f64) -> Vector3<f64> {
+        Vector3::zeros()
     }
 }
 
-/// Builds the engine of `kind` for a configuration (random seeded placement).
-pub fn build_engine(kind: EngineKind, config: SimConfig) -> Result<Box<dyn Engine>, EngineError> {
-    Ok(match kind {
-        EngineKind::Dem => Box::new(SoftSphereEngine::new(config)?),
-        EngineKind::Event => Box::new(crate::event::EventEngine::new(config)?),
-    })
+/// One grain–wall contact during the last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallContact {
+    /// The grain.
+    pub grain: u32,
+    /// The wall.
+    pub wall: WallId,
+    /// Force the grain puts on the wall (N).
+    pub force_on_wall_n: Vector3<f64>,
+    /// Contact point on the wall surface (m).
+    pub point_m: Vector3<f64>,
+    /// Unit normal from the wall into the cell at the contact.
+    pub normal: Vector3<f64>,
+    /// Overlap (m), negative.
+    pub overlap_m: f64,
+    /// Normal relative velocity of grain vs wall (m/s), negative while approaching.
+    pub normal_velocity_mps: f64,
 }
+
+/// A completed grain–wall contact episode (one impact).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImpactEvent {
+    /// The grain.
+    pub grain: u32,
+    /// The wall.
+    pub wall: WallId,
+    /// Time of the first step in contact (s).
+    pub t_start_s: f64,
+    /// Time of the last step in contact (s).
+    pub t_end_s: f64,
+    /// Normal impact speed at first contact (m/s, ≥ 0 when approaching).
+    pub normal_speed_mps: f64,
+    /// Normal impulse ∫F·n dt delivered to the wall (N·s).
+    pub impulse_normal_ns: f64,
+    /// Impulse vector ∫F dt on the wall (N·s).
+    pub impulse_ns: Vector3<f64>,
+    /// Largest normal force during the episode (N).
+    pub peak_force_n: f64,
+    /// Contact point at first contact (m).
+    pub point_m: Vector3<f64>,
+}
+
+/// Sampling period of the external acceleration field (s): 10 kHz, far above the 10 Hz
+/// bandwidth of the g-jitter models and the 1 kHz gravity topic.
+pub const GRAVITY_SAMPLE_S: f64 = 1e-4;
+
+/// Impact events kept between two [`Engine::drain_impacts`] calls; older ones are
+/// counted as dropped so memory stays bounded when nobody reads them.
+pub const MAX_PENDING_IMPACTS: usize = 1 << 20;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use sim_node::engine::EngineKind;
+use granular::EngineKind;
 use sim_node::sweep::grid::{merge, run_point, run_points, write_spec, SweepSpec};
 use sim_node::sweep::{bisect, slurm};
 use sim_node::validation::runner::{run_case, summary_line, CaseStatus, RunOptions};

@@ -7,7 +7,7 @@
 //! relative motion. Grains are stored in the frame that falls with g: lab position
 //! x(t) = X + V (t − t_i) + D(t), lab velocity v(t) = V + U(t), with U = ∫g dt and
 //! D = ∫U dt. Pair collisions are then exact quadratics; only wall gaps see D(t).
-//! g(t) is sampled every [`crate::engine::pipeline::GRAVITY_SAMPLE_S`] and linear in
+//! g(t) is sampled every [`crate::model::GRAVITY_SAMPLE_S`] and linear in
 //! between, as in the soft-sphere engine, so U is piecewise quadratic and D piecewise cubic.
 //!
 //! # Wall gaps
@@ -20,8 +20,8 @@
 
 use nalgebra::Vector3;
 
-use crate::engine::pipeline::GRAVITY_SAMPLE_S;
-use crate::engine::AccelerationField;
+use crate::model::AccelerationField;
+use crate::model::GRAVITY_SAMPLE_S;
 
 /// Iterations of the wall root finder before it gives up and asks for a re-prediction
 /// (a `Recheck` event at the time reached, before which no contact is possible).

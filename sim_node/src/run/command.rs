@@ -94,3 +94,52 @@ pub fn apply_scheduled(
         reason: ack.reason,
     }))
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use msgs::spacegrains_msgs::{CommandAck as WireAck, DriveCommand as WireCommand};
+
+    use super::*;
+    use crate::bus::service_commands;
+    use crate::bus::tests::{on_topic, setup};
+
+    #[test]
+    fn a_protocol_command_the_twin_refuses_is_reported_with_its_step_and_line() {
+        // Sixteen long ramps from the bus fill the drive's queue; the protocol's own command
+        // that follows is refused by the drive, and the run learns it with the step and line.
+        let (mut inst, mut fan, seen, path) = setup("refused");
+        let long = |id: u32, a: f64| {
+            msgs::encode_cdr(&WireCommand {
+                id,
+                piston: 2,
+                amplitude_m: a,
+                frequency_hz: 10.0,
+                phase_rad: f64::NAN,
+                ramp_s: 600.0,
+            })
+            .unwrap()
+        };
+        seen.lock().unwrap().inbox =
+            (0..16).map(|k| on_topic(long(100 + k, 0.001 * f64::from(1 + k % 2)))).collect();
+        assert_eq!(service_commands(&mut inst, &mut fan).unwrap(), 16);
+        let text = "name = \"t\"\n[cell]\npreset = \"space_grains_main\"\ngrains = 1\n\n\
+                    [[timeline]]\naction = \"drive\"\nlabel = \"ramp up\"\namplitude_mm = 3\nramp_s = 0.5\n\n\
+                    [[timeline]]\naction = \"wait\"\nduration_s = 1\n";
+        let proto = crate::protocol::Protocol::from_toml_str(text, "t.toml").unwrap();
+        let c = &proto.schedule().commands[0];
+        let refused = apply_scheduled(&proto, c, &mut inst, &mut fan).unwrap().unwrap_err();
+        assert_eq!((refused.id, refused.step_index, refused.step_name.as_str()), (1, 0, "ramp up"));
+        assert_eq!(refused.location, "t.toml:6:1");
+        assert!(refused.reason.contains("16 ramps are already queued"), "{refused}");
+        assert!(refused.to_string().contains("timeline[0] 'ramp up', t.toml:6:1"), "{refused}");
+        // The ack went out with the refusal.
+        let s = seen.lock().unwrap();
+        let last: WireAck =
+            msgs::decode_cdr(&s.published.iter().rev().find(|(t, _)| t.ends_with("drive/ack")).unwrap().1)
+                .unwrap();
+        assert!(last.id == 1 && !last.accepted, "{last:?}");
+        drop(s);
+        let _ = std::fs::remove_file(path);
+    }
+}

@@ -31,9 +31,9 @@ use nalgebra::{Quaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::engine::contact::ContactTable;
-use crate::engine::particles::random_placement;
-use crate::engine::{
+use crate::model::contact::ContactTable;
+use crate::model::particles::random_placement;
+use crate::model::{
     AccelerationField, CellMotion, Engine, EngineError, EngineKind, GrainInit, Grains, ImpactEvent,
     PartitionAxis, SimConfig, WallContact, WallFrame, WallId, Walls,
 };
@@ -154,7 +154,7 @@ impl std::fmt::Debug for EventEngine {
 }
 
 /// Impacts kept between two drains (as the soft-sphere engine).
-const MAX_PENDING_IMPACTS: usize = crate::engine::pipeline::MAX_PENDING_IMPACTS;
+const MAX_PENDING_IMPACTS: usize = crate::model::MAX_PENDING_IMPACTS;
 
 impl EventEngine {
     /// Validates the configuration (the soft-sphere engine's validation) and places the
@@ -677,7 +677,7 @@ impl EventEngine {
                 }
             });
             let r = g.radius[i];
-            crate::engine::walls::for_each_wall_contact(&self.walls, &frame, &g.pos[i], r, |tch| {
+            crate::model::walls::for_each_wall_contact(&self.walls, &frame, &g.pos[i], r, |tch| {
                 out.wall_overlap_rel = out.wall_overlap_rel.max(-tch.overlap_m / r);
             });
             let p = g.pos[i];

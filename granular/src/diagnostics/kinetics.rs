@@ -347,10 +347,44 @@ pub fn speed_class_counts(velocities_m_s: &[Vector3<f64>], piston_speed_m_s: f64
     c
 }
 
+/// The drive's peak piston speed Aω = A·2πf (m/s), the unit of the thesis's speed classes.
+pub fn peak_drive_speed_mps(amplitude_m: f64, frequency_hz: f64) -> f64 {
+    amplitude_m * 2.0 * std::f64::consts::PI * frequency_hz
+}
+
+/// The speed class (0, 1, 2) of a grain in the thesis's snapshots (PHYSICS.md, colour
+/// classes): 0 for |v_z| < Aω, 1 for Aω ≤ |v_z| < 2Aω, 2 for 2Aω ≤ |v_z|, with Aω the drive's
+/// peak speed ([`peak_drive_speed_mps`]). With the drive off (Aω = 0) every grain is in
+/// class 2.
+pub fn speed_class(vz_mps: f64, a_omega_mps: f64) -> usize {
+    let v = vz_mps.abs();
+    if v < a_omega_mps {
+        0
+    } else if v < 2.0 * a_omega_mps {
+        1
+    } else {
+        2
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn speed_classes_follow_the_thesis() {
+        // A = 5 mm at 10 Hz: Aω = 0.314 m/s.
+        let a_omega = peak_drive_speed_mps(0.005, 10.0);
+        assert!((a_omega - 0.1 * std::f64::consts::PI).abs() < 1e-15);
+        let a_omega = 0.5;
+        assert_eq!(speed_class(0.1, a_omega), 0);
+        assert_eq!(speed_class(-0.49, a_omega), 0);
+        assert_eq!(speed_class(0.5, a_omega), 1);
+        assert_eq!(speed_class(-0.99, a_omega), 1);
+        assert_eq!(speed_class(1.0, a_omega), 2);
+        assert_eq!((speed_class(0.0, 0.0), speed_class(1e-9, 0.0)), (2, 2));
+    }
 
     #[test]
     fn thesis_temperature_uses_mean_speed() {

@@ -8,77 +8,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use super::config::{Integrator, SimConfig};
-use super::contact::{contact_force, reference_speed_mps, ContactTable};
-use super::error::EngineError;
-use super::neighbors::NeighborList;
-use super::particles::{random_placement, GrainInit, Grains};
-use super::walls::{for_each_wall_contact, WallFrame, WallId, Walls};
-
-/// A time-dependent external acceleration g(t) applied to every grain (gravity profiles,
-/// g-jitter). Must be a pure function of time so runs stay deterministic.
-pub trait AccelerationField: Send + Sync {
-    /// Acceleration (m/s²) in the cell frame at simulated time `t_s`.
-    fn acceleration_mps2(&self, t_s: f64) -> Vector3<f64>;
-}
-
-impl<F: Fn(f64) -> Vector3<f64> + Send + Sync> AccelerationField for F {
-    fn acceleration_mps2(&self, t_s: f64) -> Vector3<f64> {
-        self(t_s)
-    }
-}
-
-/// Zero external acceleration: microgravity as in every production run of the thesis.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct NoGravity;
-
-impl AccelerationField for NoGravity {
-    fn acceleration_mps2(&self, _t_s: f64) -> Vector3<f64> {
-        Vector3::zeros()
-    }
-}
-
-/// One grain–wall contact during the last step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct WallContact {
-    /// The grain.
-    pub grain: u32,
-    /// The wall.
-    pub wall: WallId,
-    /// Force the grain puts on the wall (N).
-    pub force_on_wall_n: Vector3<f64>,
-    /// Contact point on the wall surface (m).
-    pub point_m: Vector3<f64>,
-    /// Unit normal from the wall into the cell at the contact.
-    pub normal: Vector3<f64>,
-    /// Overlap (m), negative.
-    pub overlap_m: f64,
-    /// Normal relative velocity of grain vs wall (m/s), negative while approaching.
-    pub normal_velocity_mps: f64,
-}
-
-/// A completed grain–wall contact episode (one impact).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImpactEvent {
-    /// The grain.
-    pub grain: u32,
-    /// The wall.
-    pub wall: WallId,
-    /// Time of the first step in contact (s).
-    pub t_start_s: f64,
-    /// Time of the last step in contact (s).
-    pub t_end_s: f64,
-    /// Normal impact speed at first contact (m/s, ≥ 0 when approaching).
-    pub normal_speed_mps: f64,
-    /// Normal impulse ∫F·n dt delivered to the wall (N·s).
-    pub impulse_normal_ns: f64,
-    /// Impulse vector ∫F dt on the wall (N·s).
-    pub impulse_ns: Vector3<f64>,
-    /// Largest normal force during the episode (N).
-    pub peak_force_n: f64,
-    /// Contact point at first contact (m).
-    pub point_m: Vector3<f64>,
-}
+use super::verlet::NeighborList;
+use crate::model::config::{Integrator, SimConfig};
+use crate::model::contact::{contact_force, reference_speed_mps, ContactTable};
+use crate::model::error::EngineError;
+use crate::model::particles::{random_placement, GrainInit, Grains};
+use crate::model::walls::{for_each_wall_contact, WallFrame, WallId, Walls};
+use crate::model::{
+    AccelerationField, ImpactEvent, NoGravity, WallContact, GRAVITY_SAMPLE_S, MAX_PENDING_IMPACTS,
+};
 
 #[derive(Clone, Copy, Debug)]
 struct ActiveEpisode {
@@ -159,10 +97,6 @@ pub struct SoftSphereEngine {
 /// Smallest number of grains in one parallel chunk of a pass (see `chunk_len`).
 pub const MIN_CHUNK_GRAINS: usize = 4096;
 
-/// Sampling period of the external acceleration field (s): 10 kHz, far above the 10 Hz
-/// bandwidth of the g-jitter models and the 1 kHz gravity topic.
-pub const GRAVITY_SAMPLE_S: f64 = 1e-4;
-
 #[derive(Clone, Copy, Debug, Default)]
 struct GravityCache {
     valid: bool,
@@ -179,10 +113,6 @@ pub const CHECK_EVERY: u64 = 64;
 /// vector ∫ω dt (orientation has no effect on the dynamics of spheres, PHYSICS.md §1.6), and
 /// at the end of every [`SoftSphereEngine::run_steps`].
 pub const ROTATE_EVERY: u64 = 16;
-
-/// Impact events kept between two [`SoftSphereEngine::drain_impacts`] calls; older ones are
-/// counted as dropped so memory stays bounded when nobody reads them.
-pub const MAX_PENDING_IMPACTS: usize = 1 << 20;
 
 impl std::fmt::Debug for SoftSphereEngine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -1166,7 +1096,7 @@ mod tests {
     use rand::Rng;
 
     use super::*;
-    use crate::engine::CellPreset;
+    use crate::model::CellPreset;
 
     fn bits(v: &Vector3<f64>) -> [u64; 3] {
         [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]

@@ -4,7 +4,7 @@
 
 use std::cmp::Ordering;
 
-use crate::engine::WallId;
+use crate::model::WallId;
 
 /// What a predicted event is.
 #[derive(Clone, Copy, Debug, PartialEq)]

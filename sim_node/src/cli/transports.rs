@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use bridge::{BusConfig, Transport};
 use msgs::catalogue::Catalogue;
 
-use super::BusArgs;
+use crate::BusArgs;
 
 /// One transport per bus option, all sharing one [`BusConfig`] (domain from ROS_DOMAIN_ID).
 pub fn open_transports(bus: &BusArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
@@ -12,5 +12,6 @@ pub fn open_transports(bus: &BusArgs, catalogue: &Catalogue) -> Result<Vec<Box<d
         return Ok(Vec::new());
     }
     let cfg = BusConfig::from_env(&bus.node_name, catalogue.namespace())?;
-    bridge::bus::open_transports(&cfg, bus.ros2, bus.zenoh.as_deref(), catalogue).context("--ros2/--zenoh")
+    bridge::transports::open_transports(&cfg, bus.ros2, bus.zenoh.as_deref(), catalogue)
+        .context("--ros2/--zenoh")
 }

@@ -10,12 +10,12 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::ValidationError;
-use crate::diagnostics::{
+use super::StudyError;
+use granular::diagnostics::{
     caging_summary, compartment_counts, local_packing_fractions, mark_cluster, median, ClusterConfig,
     PerGrain, PistonCell, RegimeConfig, RigidBox, PHI_CAGE,
 };
-use crate::engine::{build_engine, CellPreset, ContactTable, EngineKind, Fidelity, SimConfig};
+use granular::{build_engine, CellPreset, ContactTable, EngineKind, Fidelity, SimConfig};
 
 /// Single-core speed of the soft-sphere engine used for cost estimates (particle-steps/s,
 /// release build; README's measured figure).
@@ -136,7 +136,7 @@ pub struct RunObservables {
     pub ks_threshold: f64,
     /// Number of KS classes k the statistics were computed with (files written before k was
     /// calibrated read as 100, and are not reused: see `sweep::load_point`).
-    #[serde(default = "crate::diagnostics::ks::uncalibrated_classes")]
+    #[serde(default = "granular::diagnostics::ks::uncalibrated_classes")]
     pub ks_classes: usize,
     /// Central-class density over uniform.
     pub central_density_ratio: f64,
@@ -175,12 +175,12 @@ impl RunSetup {
     /// Sets a parameter by name (sweep axes): `n`, `eta` (sets N from the packing fraction,
     /// applied by the caller after the others), `radius_mm`, `side_mm`, `gap_mm`,
     /// `amplitude_mm`, `ratio`, `frequency_hz`, `duration_s`, `seed`.
-    pub fn set(&mut self, name: &str, value: f64) -> Result<(), ValidationError> {
-        let nonneg_int = |v: f64| -> Result<usize, ValidationError> {
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), StudyError> {
+        let nonneg_int = |v: f64| -> Result<usize, StudyError> {
             if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
                 Ok(v as usize)
             } else {
-                Err(ValidationError::invalid(name, v, "must be a whole number ≥ 0"))
+                Err(StudyError::invalid(name, v, "must be a whole number ≥ 0"))
             }
         };
         match name {
@@ -190,7 +190,7 @@ impl RunSetup {
                 let v_g = 4.0 / 3.0 * std::f64::consts::PI * self.radius_m().powi(3);
                 let n = (value * self.reference_volume_m3()? / v_g).round();
                 if !(n.is_finite() && n >= 1.0) {
-                    return Err(ValidationError::invalid(name, value, "gives no grain"));
+                    return Err(StudyError::invalid(name, value, "gives no grain"));
                 }
                 self.n = n as usize;
             }
@@ -202,7 +202,7 @@ impl RunSetup {
             "frequency_hz" => self.frequency_hz = Some(value),
             "duration_s" => self.duration_s = value,
             other => {
-                return Err(ValidationError::invalid(
+                return Err(StudyError::invalid(
                     "parameter",
                     other,
                     "unknown: n, eta, radius_mm, side_mm, gap_mm, amplitude_mm, ratio, frequency_hz, duration_s, seed",
@@ -221,7 +221,7 @@ impl RunSetup {
     }
 
     /// The engine configuration (ε = 0.9, k_n by rule 1, calibrated damping).
-    pub fn sim_config(&self) -> Result<SimConfig, ValidationError> {
+    pub fn sim_config(&self) -> Result<SimConfig, StudyError> {
         let mm = |v: Option<f64>| v.map(|x| x * 1e-3);
         let mut c = match self.cell {
             CellKind::Falcon => CellPreset::FalconReplica { n: self.n }.config(),
@@ -244,7 +244,7 @@ impl RunSetup {
         }
         if let Some(g) = mm(self.gap_mm) {
             if self.cell == CellKind::Falcon {
-                return Err(ValidationError::invalid("gap_mm", g * 1e3, "the Falcon cube has side_mm only"));
+                return Err(StudyError::invalid("gap_mm", g * 1e3, "the Falcon cube has side_mm only"));
             }
             c.cell.piston_gap_m = g;
         }
@@ -253,7 +253,7 @@ impl RunSetup {
             c.cell.top.amplitude_m = a;
         }
         if self.ratio.is_some() && self.cell != CellKind::Asymmetric {
-            return Err(ValidationError::invalid(
+            return Err(StudyError::invalid(
                 "ratio",
                 self.ratio.unwrap_or(0.0),
                 "only for cell = asymmetric",
@@ -270,11 +270,11 @@ impl RunSetup {
         c.integration.steps_per_contact = self.fidelity.fidelity().steps_per_contact();
         c.seed = self.seed;
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
-            return Err(ValidationError::invalid("duration_s", self.duration_s, "must be > 0"));
+            return Err(StudyError::invalid("duration_s", self.duration_s, "must be > 0"));
         }
         if let Some(t) = self.stats_from_s {
             if !(t.is_finite() && t >= 0.0 && t < self.duration_s) {
-                return Err(ValidationError::invalid("stats_from_s", t, "must lie in [0, duration_s)"));
+                return Err(StudyError::invalid("stats_from_s", t, "must lie in [0, duration_s)"));
             }
         }
         c.validate()?;
@@ -283,21 +283,21 @@ impl RunSetup {
 
     /// The thesis's reference volume (m³): L³ for the cube, ℓ²(L + A_b + A_t) for pistons
     /// (PHYSICS.md A10).
-    pub fn reference_volume_m3(&self) -> Result<f64, ValidationError> {
+    pub fn reference_volume_m3(&self) -> Result<f64, StudyError> {
         let mut probe = self.clone();
         probe.n = 0;
         Ok(probe.sim_config()?.cell.reference_volume_m3())
     }
 
     /// Time step (s) the engine will use.
-    pub fn dt_s(&self) -> Result<f64, ValidationError> {
+    pub fn dt_s(&self) -> Result<f64, StudyError> {
         let c = self.sim_config()?;
         Ok(ContactTable::from_config(&c).min_contact_time_s() / c.integration.steps_per_contact)
     }
 
     /// Estimated single-core cost (s): at [`PARTICLE_STEPS_PER_CORE_S`] for the soft-sphere
     /// engine, at [`EVENT_GRAIN_S_PER_CORE_S`] for the event-driven engine.
-    pub fn estimated_core_s(&self) -> Result<f64, ValidationError> {
+    pub fn estimated_core_s(&self) -> Result<f64, StudyError> {
         Ok(match self.engine {
             EngineKind::Dem => self.n as f64 * self.duration_s / self.dt_s()? / PARTICLE_STEPS_PER_CORE_S,
             EngineKind::Event => {
@@ -308,17 +308,17 @@ impl RunSetup {
     }
 
     /// Runs the setup and measures it.
-    pub fn run(&self) -> Result<RunObservables, ValidationError> {
+    pub fn run(&self) -> Result<RunObservables, StudyError> {
         self.run_limited(None)
     }
 
     /// Runs the setup and measures it; with `max_wall_s`, a run still going after that many
-    /// wall-clock seconds stops with [`ValidationError::TooSlow`], which says how far it got
+    /// wall-clock seconds stops with [`StudyError::TooSlow`], which says how far it got
     /// and at how many events per second (the clock is read every half period).
-    pub fn run_limited(&self, max_wall_s: Option<f64>) -> Result<RunObservables, ValidationError> {
+    pub fn run_limited(&self, max_wall_s: Option<f64>) -> Result<RunObservables, StudyError> {
         if let Some(w) = max_wall_s {
             if !(w.is_finite() && w > 0.0) {
-                return Err(ValidationError::invalid("max_run_wall_s", w, "must be > 0"));
+                return Err(StudyError::invalid("max_run_wall_s", w, "must be > 0"));
             }
         }
         let started = Instant::now();
@@ -361,7 +361,7 @@ impl RunSetup {
                 engine.run_steps((target_step - engine.step_index()).min(chunk))?;
                 let wall_s = started.elapsed().as_secs_f64();
                 if let Some(limit) = max_wall_s.filter(|&l| wall_s > l) {
-                    return Err(ValidationError::TooSlow {
+                    return Err(StudyError::TooSlow {
                         engine: self.engine.name().into(),
                         n: self.n,
                         t_s: engine.time_s(),
@@ -403,18 +403,14 @@ impl RunSetup {
             k += 1;
         }
         if samples == 0 {
-            return Err(ValidationError::invalid(
-                "stats_from_s",
-                stats_from_s,
-                "leaves no half-period sample",
-            ));
+            return Err(StudyError::invalid("stats_from_s", stats_from_s, "leaves no half-period sample"));
         }
         let s = samples as f64;
         let (zone, extent) = match &piston {
             Some(p) => (p.constraint_free_zone(), p.extent_at(0.0, f_hz)?),
             None => (rigid.ks_zone(), rigid.extent()),
         };
-        let rep = crate::diagnostics::classify_regime(&pooled, zone, &extent, &RegimeConfig::default())?;
+        let rep = granular::diagnostics::classify_regime(&pooled, zone, &extent, &RegimeConfig::default())?;
         let counts = compartment_counts(&last);
         let total = counts.iter().sum::<usize>().max(1) as f64;
         let mut fr = counts.map(|c| c as f64 / total);

@@ -1,0 +1,62 @@
+//! # granular — the SpaceGrains cell's granular physics
+//!
+//! The physics of E. Opsomer's thesis (Liège, 2015), restated in `PHYSICS.md`: bronze grains in
+//! a cell driven by two pistons, with no IO, no transport and no file format. The twin
+//! (`sim_node`) wraps it in an instrument; anything else (a notebook, a benchmark, another
+//! simulator) can use it alone.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`model`] | the cell, grains, walls, drives, contact law, presets; the [`Engine`] trait and the types both engines share |
+//! | [`dem`] | the soft-sphere DEM engine, the thesis's model ([`SoftSphereEngine`]) |
+//! | [`event`] | the event-driven hard-sphere engine, fast enough for real time ([`EventEngine`]) |
+//! | [`diagnostics`] | the thesis's observables and analytic models (PHYSICS.md §4–5) |
+//!
+//! `dem` and `event` depend on `model` only; [`build_engine`] (here, at the root) picks one.
+//!
+//! # Example
+//!
+//! The SpaceGrains main cell (set S: 30 × 30 mm, L = 40 mm, A = 5 mm, f = 10 Hz) with 200
+//! grains, stepped for 1 ms with the soft-sphere engine:
+//!
+//! ```
+//! use granular::{build_engine, CellPreset, Engine, EngineKind};
+//!
+//! let config = CellPreset::set_s(200).config();
+//! let mut engine = build_engine(EngineKind::Dem, config)?;
+//! let steps = (1e-3 / engine.dt_s()).ceil() as u64;
+//! engine.run_steps(steps)?;
+//! assert!(engine.time_s() >= 1e-3);
+//! assert_eq!(engine.grains().len(), 200);
+//! // Every grain is still inside the cell, between the pistons.
+//! let walls = engine.wall_frame();
+//! assert!(engine.grains().pos.iter().all(|p| p.z > walls.z_bottom_m && p.z < walls.z_top_m));
+//! # Ok::<(), granular::EngineError>(())
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod dem;
+pub mod diagnostics;
+pub mod event;
+pub mod model;
+
+pub use dem::SoftSphereEngine;
+pub use event::EventEngine;
+pub use model::{
+    AccelerationField, BidisperseSetup, CellConfig, CellMotion, CellPreset, ConfigError, ContactParams,
+    ContactTable, DriveSetting, Engine, EngineError, EngineKind, Fidelity, GrainInit, GrainSpecies, Grains,
+    ImpactEvent, IntegrationConfig, Integrator, Kinematics1d, Material, NoGravity, PartitionAxis,
+    PartitionConfig, PistonConfig, PistonDrive, SimConfig, Stiffness, WallContact, WallFrame, WallId, Walls,
+};
+
+/// Builds the engine of `kind` for a configuration (random seeded placement).
+///
+/// # Errors
+/// [`EngineError`] if the configuration is invalid or the grains cannot be placed.
+pub fn build_engine(kind: EngineKind, config: SimConfig) -> Result<Box<dyn Engine>, EngineError> {
+    Ok(match kind {
+        EngineKind::Dem => Box::new(SoftSphereEngine::new(config)?),
+        EngineKind::Event => Box::new(EventEngine::new(config)?),
+    })
+}

@@ -1,0 +1,182 @@
+//! A run's plan: the checked protocol and the command line's choices, resolved once, with no
+//! IO. `sim_node check` builds the same plan and its engine, so it refuses what `run` would.
+
+use std::collections::BTreeMap;
+
+use anyhow::{Context, Result};
+use granular::{build_engine, AccelerationField, Engine, EngineKind, Fidelity, SimConfig};
+use msgs::catalogue::{Catalogue, Direction, TopicKey};
+
+use crate::bus::Pace;
+use crate::instrument::camera::CameraConfig;
+use crate::instrument::gravity::GravityProfile;
+use crate::instrument::twin::InstrumentConfig;
+use crate::protocol::Protocol;
+
+/// What the command line may change of a protocol's run (`None`: the protocol's own, or the
+/// default).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunOptions {
+    /// Seed of the grain placement and the sensor noise.
+    pub seed: Option<u64>,
+    /// Time step: paper or fast.
+    pub fidelity: Option<Fidelity>,
+    /// Engine; default: the protocol's, else event under realtime pace and dem otherwise.
+    pub engine: Option<EngineKind>,
+    /// Pace; default realtime on a bus, max without.
+    pub pace: Option<Pace>,
+    /// Whether the run publishes on a bus (DDS or Zenoh).
+    pub on_bus: bool,
+    /// Stop at this simulated time instead of the protocol's end (s).
+    pub until_s: Option<f64>,
+}
+
+/// A protocol's run, resolved: everything needed to build the engine, the instrument and the
+/// recording.
+pub struct RunPlan {
+    /// The checked protocol.
+    pub protocol: Protocol,
+    /// The engine configuration (nominal drive, chosen fidelity and seed).
+    pub config: SimConfig,
+    /// The engine that runs it.
+    pub engine: EngineKind,
+    /// The pace.
+    pub pace: Pace,
+    /// Whether the run publishes on a bus.
+    pub on_bus: bool,
+    /// Simulated time the run lasts (s).
+    pub duration_s: f64,
+    /// The gravity profile (`[gravity]`).
+    pub gravity: GravityProfile,
+    /// The instrument's configuration from `[recording]` and the protocol's motor envelope.
+    pub instrument: InstrumentConfig,
+}
+
+impl std::fmt::Debug for RunPlan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunPlan")
+            .field("protocol", &self.protocol.name())
+            .field("engine", &self.engine)
+            .field("pace", &self.pace)
+            .field("duration_s", &self.duration_s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RunPlan {
+    /// Resolves `protocol` with `options`: the engine configuration (which can refuse, e.g.
+    /// a recording rate the fidelity cannot sample), the gravity profile (checked by building
+    /// it), and the instrument.
+    pub fn new(protocol: Protocol, options: &RunOptions) -> Result<Self> {
+        let pace = options.pace.unwrap_or(if options.on_bus { Pace::Realtime } else { Pace::Max });
+        let engine = options.engine.or(protocol.engine().kind).unwrap_or(match pace {
+            Pace::Realtime => EngineKind::Event,
+            Pace::Max => EngineKind::Dem,
+        });
+        let config = protocol.sim_config(options.fidelity, options.seed)?;
+        let gravity: GravityProfile = toml::Value::Table(protocol.gravity().clone())
+            .try_into()
+            .map_err(|e| anyhow::anyhow!("[gravity]: {e}"))?;
+        gravity.build(config.seed).context("[gravity]")?;
+        let duration_s = options.until_s.map_or(protocol.duration_s(), |t| t.min(protocol.duration_s()));
+        let instrument = instrument_config(&protocol);
+        Ok(RunPlan {
+            protocol,
+            config,
+            engine,
+            pace,
+            on_bus: options.on_bus,
+            duration_s,
+            gravity,
+            instrument,
+        })
+    }
+
+    /// `paper` or `fast`, from the time step of the configuration.
+    pub fn fidelity_name(&self) -> &'static str {
+        if self.config.integration.steps_per_contact >= 100.0 {
+            "paper"
+        } else {
+            "fast"
+        }
+    }
+
+    /// Builds the engine: places the grains (which can still refuse). Call it in the thread
+    /// pool the run uses.
+    pub fn build_engine(&self) -> Result<Box<dyn Engine>> {
+        build_engine(self.engine, self.config.clone()).context("placing the grains")
+    }
+
+    /// The gravity field twice: one for the engine, one for the gravity topic.
+    pub fn gravity_fields(&self) -> Result<[Box<dyn AccelerationField>; 2]> {
+        let seed = self.config.seed;
+        let field = || -> Result<Box<dyn AccelerationField>> {
+            Ok(Box::new(self.gravity.build(seed).context("[gravity]")?))
+        };
+        Ok([field()?, field()?])
+    }
+
+    /// The topics that have a source in this run (walls with a sensor, cameras if on, …), and
+    /// on a bus the commands received.
+    pub fn topic_keys(&self, catalogue: &Catalogue) -> Vec<TopicKey> {
+        let walls = &self.instrument.force.walls;
+        let cameras_on = self.instrument.cameras.is_some();
+        let grains_on = self.instrument.rates.grains_hz > 0.0;
+        catalogue
+            .by_direction(Direction::Published)
+            .map(|s| s.key)
+            .filter(|k| match k {
+                TopicKey::WallForce(w) | TopicKey::WallForceSamples(w) | TopicKey::WallImpacts(w) => {
+                    walls.iter().any(|n| n == w.as_str())
+                }
+                TopicKey::CameraImage(_) | TopicKey::CameraInfo(_) => cameras_on,
+                TopicKey::CellGrains => grains_on,
+                _ => true,
+            })
+            .chain(self.on_bus.then_some(TopicKey::DriveCommand))
+            .collect()
+    }
+
+    /// The recording's `spacegrains` metadata: protocol, seed, engine, fidelity, software
+    /// version, the cell's fixed dimensions (for 3-D views) and the pace.
+    pub fn metadata(&self, protocol_file: &str) -> BTreeMap<String, String> {
+        let cell = &self.config.cell;
+        let mut meta = BTreeMap::new();
+        let mut put = |k: &str, v: String| meta.insert(k.to_string(), v);
+        put("protocol", self.protocol.name().to_string());
+        put("protocol_file", protocol_file.to_string());
+        put("seed", self.config.seed.to_string());
+        put("engine", self.engine.name().into());
+        put("fidelity", self.fidelity_name().into());
+        put("software_version", env!("CARGO_PKG_VERSION").into());
+        put("cell_width_x_m", cell.width_x_m.to_string());
+        put("cell_width_y_m", cell.width_y_m.to_string());
+        put("cell_vessel_height_m", cell.vessel_height_m.to_string());
+        put("cell_piston_gap_m", cell.piston_gap_m.to_string());
+        put("cell_motion", format!("{:?}", cell.motion));
+        put("pace", self.pace.name().into());
+        meta
+    }
+}
+
+/// The instrument as the protocol's `[recording]` asks: a stream that is off has rate 0.
+fn instrument_config(protocol: &Protocol) -> InstrumentConfig {
+    let rec = protocol.recording();
+    let on = |enabled: bool, rate: f64| if enabled { rate } else { 0.0 };
+    let mut icfg = InstrumentConfig { envelope: *protocol.motor_envelope(), ..InstrumentConfig::default() };
+    if rec.cameras {
+        icfg.cameras = Some(CameraConfig {
+            width_px: rec.camera_width_px,
+            height_px: rec.camera_height_px,
+            frame_rate_hz: rec.camera_fps,
+            ..CameraConfig::default()
+        });
+    }
+    icfg.accelerometer.sample_rate_hz = on(rec.accelerometers, rec.accelerometer_rate_hz);
+    icfg.force.sample_rate_hz = on(rec.force_sensors, rec.force_sensor_rate_hz);
+    icfg.force.walls = rec.force_sensor_walls.iter().map(|w| w.name()).collect();
+    icfg.rates.science_hz = on(rec.science, rec.science_rate_hz);
+    icfg.rates.drive_state_hz = on(rec.drive_state, rec.drive_state_rate_hz);
+    icfg.rates.grains_hz = on(rec.grains, rec.grains_rate_hz);
+    icfg
+}

@@ -10,6 +10,8 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== layout: no module cycles (scripts/ci/check-module-cycles.py)"
 python3 scripts/ci/check-module-cycles.py
+echo "== layout: no production function over 120 lines (scripts/ci/check-function-length.py)"
+python3 scripts/ci/check-function-length.py
 echo "== cargo clippy -D warnings (default features, then all features: the Rerun sink)"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 cargo clippy --workspace --all-targets --all-features --quiet -- -D warnings

@@ -6,7 +6,7 @@
 //!
 //! ```sh
 //! cargo build -p bridge --example dds_throughput
-//! scripts/netns.sh target/debug/examples/dds_throughput [SECONDS] [WIDTH] [HEIGHT]
+//! scripts/ci/netns.sh target/debug/examples/dds_throughput [SECONDS] [WIDTH] [HEIGHT]
 //! ```
 #![allow(clippy::unwrap_used)]
 

@@ -269,12 +269,19 @@ fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFi
     Ok(())
 }
 
-fn replay_cmd(args: ReplayArgs) -> Result<i32> {
+/// Sets a flag on Ctrl-C and returns it.
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
+        // Best effort: without the handler Ctrl-C still ends the process, only less cleanly.
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
+    stop
+}
+
+/// The replay options of the command line, checked, with `--bus-wait-s` and `--settle-s`.
+fn replay_options(args: &ReplayArgs, stop: Arc<AtomicBool>) -> Result<ReplayOptions> {
     let options = ReplayOptions {
         rate: (!args.fast).then_some(args.rate),
         start_s: args.start,
@@ -292,12 +299,97 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
             return Err(replay::ReplayError::Invalid { what, value: value.to_string(), reason }.into());
         }
     }
-    let has_sink = args.to_mcap.is_some()
+    Ok(options)
+}
+
+/// Whether the command line names at least one sink (MCAP copy, bus or Rerun).
+fn has_sink(args: &ReplayArgs) -> bool {
+    args.to_mcap.is_some()
         || args.ros2
         || args.zenoh.is_some()
         || args.rerun.rerun_save.is_some()
-        || args.rerun.rerun_connect.is_some();
-    if !has_sink {
+        || args.rerun.rerun_connect.is_some()
+}
+
+/// Flushes and closes the bus transports; returns the report lines (messages not published,
+/// per-transport counts). A transport that fails to close is warned about on stderr.
+fn close_bus(bus: BusSink) -> Vec<String> {
+    let mut bus_lines = Vec::new();
+    for (topic, n) in &bus.not_on_bus {
+        bus_lines.push(format!("bus        {topic}: {n} messages not published (not in the catalogue)"));
+    }
+    for mut t in bus.into_transports() {
+        match t.shutdown(BUS_FLUSH) {
+            Ok(s) => bus_lines.push(format!(
+                "bus        {}: offered {}, sent {}, dropped {}",
+                t.name(),
+                s.offered,
+                s.sent,
+                s.dropped
+            )),
+            Err(e) => eprintln!("warning: closing {}: {e}", t.name()),
+        }
+    }
+    bus_lines
+}
+
+/// The wall-clock time (ns since the Unix epoch) at which the schedule started.
+fn schedule_origin_unix_ns(start: std::time::Instant) -> Option<u64> {
+    let since = std::time::Instant::now().saturating_duration_since(start);
+    std::time::SystemTime::now().checked_sub(since).and_then(|t| {
+        t.duration_since(std::time::UNIX_EPOCH).ok().and_then(|d| u64::try_from(d.as_nanos()).ok())
+    })
+}
+
+/// Prints what was replayed (window, schedule origin, timing, MCAP copy, bus lines) and
+/// returns the exit code: 4 if the recording was damaged, else 0.
+fn print_report(
+    report: &replay::ReplayReport,
+    args: &ReplayArgs,
+    copy: Option<&McapCopySink>,
+    bus_lines: &[String],
+) -> i32 {
+    let (a, b) = report.window_ns;
+    println!(
+        "replayed   {} messages on {} topics, window {:.6} … {:.6} s, {} pass(es)",
+        report.messages,
+        report.per_topic.len(),
+        a as f64 * 1e-9,
+        b as f64 * 1e-9,
+        report.passes
+    );
+    if let Some(start) = report.schedule_start {
+        // The schedule's origin on the wall clock, for receivers that time what they get.
+        if let Some(ns) = schedule_origin_unix_ns(start) {
+            println!("schedule   window start due at unix time {ns} ns");
+        }
+    }
+    if let Some(l) = report.lateness {
+        println!(
+            "timing     late by median {:.3} ms, p90 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            l.median_s * 1e3,
+            l.p90_s * 1e3,
+            l.p99_s * 1e3,
+            l.max_s * 1e3
+        );
+    }
+    if let (Some(c), Some(out)) = (copy, &args.to_mcap) {
+        println!("to-mcap    {} ({} messages)", out.display(), c.messages);
+    }
+    for line in bus_lines {
+        println!("{line}");
+    }
+    if let Some(t) = &report.truncated {
+        eprintln!("warning: {}: damaged recording, {t}", args.file.display());
+        return 4;
+    }
+    0
+}
+
+/// `bridge replay`: opens the sinks asked for, replays the recording into them, reports.
+fn replay_cmd(args: ReplayArgs) -> Result<i32> {
+    let options = replay_options(&args, stop_on_ctrl_c())?;
+    if !has_sink(&args) {
         // Bad arguments, found before the file is read or any bus joined.
         eprintln!(
             "error: nothing to replay into: give --to-mcap, --rerun-save, --rerun-connect, --ros2 or --zenoh CONFIG"
@@ -333,24 +425,7 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     drop(sinks);
     // Whatever happened, flush what the transports still queue (reliable readers get the last
     // messages) before the process ends.
-    let mut bus_lines = Vec::new();
-    if let Some(b) = bus.take() {
-        for (topic, n) in &b.not_on_bus {
-            bus_lines.push(format!("bus        {topic}: {n} messages not published (not in the catalogue)"));
-        }
-        for mut t in b.into_transports() {
-            match t.shutdown(BUS_FLUSH) {
-                Ok(s) => bus_lines.push(format!(
-                    "bus        {}: offered {}, sent {}, dropped {}",
-                    t.name(),
-                    s.offered,
-                    s.sent,
-                    s.dropped
-                )),
-                Err(e) => eprintln!("warning: closing {}: {e}", t.name()),
-            }
-        }
-    }
+    let bus_lines = bus.take().map(close_bus).unwrap_or_default();
     let report = match result {
         Ok(r) => r,
         Err(e) => {
@@ -360,46 +435,7 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
             return Err(e.into());
         }
     };
-
-    let (a, b) = report.window_ns;
-    println!(
-        "replayed   {} messages on {} topics, window {:.6} … {:.6} s, {} pass(es)",
-        report.messages,
-        report.per_topic.len(),
-        a as f64 * 1e-9,
-        b as f64 * 1e-9,
-        report.passes
-    );
-    if let Some(start) = report.schedule_start {
-        // The schedule's origin on the wall clock, for receivers that time what they get.
-        let since = std::time::Instant::now().saturating_duration_since(start);
-        let origin = std::time::SystemTime::now().checked_sub(since).and_then(|t| {
-            t.duration_since(std::time::UNIX_EPOCH).ok().and_then(|d| u64::try_from(d.as_nanos()).ok())
-        });
-        if let Some(ns) = origin {
-            println!("schedule   window start due at unix time {ns} ns");
-        }
-    }
-    if let Some(l) = report.lateness {
-        println!(
-            "timing     late by median {:.3} ms, p90 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-            l.median_s * 1e3,
-            l.p90_s * 1e3,
-            l.p99_s * 1e3,
-            l.max_s * 1e3
-        );
-    }
-    if let (Some(c), Some(out)) = (&copy, &args.to_mcap) {
-        println!("to-mcap    {} ({} messages)", out.display(), c.messages);
-    }
-    for line in &bus_lines {
-        println!("{line}");
-    }
-    if let Some(t) = &report.truncated {
-        eprintln!("warning: {}: damaged recording, {t}", args.file.display());
-        return Ok(4);
-    }
-    Ok(0)
+    Ok(print_report(&report, &args, copy.as_ref(), &bus_lines))
 }
 
 fn record(
@@ -422,11 +458,7 @@ fn record(
     if listeners.is_empty() {
         bail!("nothing to listen to: give --ros2 and/or --zenoh CONFIG");
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = stop_on_ctrl_c();
     eprintln!("recording {} into {} (Ctrl-C to finish)", catalogue.namespace(), out.display());
     match bridge::record_cmd::record(&mut listeners, &catalogue, &out, duration, &stop) {
         Ok(r) => {

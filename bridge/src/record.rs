@@ -333,7 +333,7 @@ impl McapRecorder {
     /// (`00 01 00 00` for little-endian CDR). `log_time_ns` is when it was recorded,
     /// `publish_time_ns` when it was published (for the twin both are the simulated time).
     /// Sequence numbers are assigned per channel, from 1. Log times should not go back on a
-    /// topic (`scripts/check_mcap.py` checks it); the recorder does not enforce it.
+    /// topic (`scripts/oracles/check_mcap.py` checks it); the recorder does not enforce it.
     pub fn write(
         &mut self,
         channel: ChannelId,

@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
 use msgs::catalogue::{Camera, Catalogue, Piston, TopicKey, Wall};
-use msgs::{decode_cdr, RosMessage};
+use msgs::{decode_cdr, geometry_msgs as g, sensor_msgs as s, spacegrains_msgs as sg, RosMessage};
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs,
     TextLogView, TimeSeriesView, Vertical,
@@ -338,189 +338,22 @@ impl RerunLogger {
         Ok(true)
     }
 
+    /// Logs one message of catalogue topic `key`: decodes it as its type and hands it to the
+    /// logger of that type. Returns whether anything was shown.
     fn log_key(&mut self, key: TopicKey, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
-        use msgs::{geometry_msgs as g, sensor_msgs as s, spacegrains_msgs as sg};
-        fn dec<T: RosMessage>(cdr: &[u8]) -> Option<T> {
-            decode_cdr::<T>(cdr).ok()
-        }
         match key {
-            TopicKey::CellGrains => {
-                let Some(cloud) = dec::<s::PointCloud2>(cdr) else { return Ok(false) };
-                self.grains_frames += 1;
-                if !(self.grains_frames - 1).is_multiple_of(u64::from(self.options.grains_every)) {
-                    return Ok(false);
-                }
-                let field = |n: &str| cloud.f32_field(n);
-                let (Some(x), Some(y), Some(z), Some(r)) =
-                    (field("x"), field("y"), field("z"), field("radius"))
-                else {
-                    return Ok(false);
-                };
-                let vz = field("vz").unwrap_or_else(|| vec![0.0; x.len()]);
-                let a_omega = self.a_omega_mps;
-                let colors = vz.iter().map(|v| {
-                    let [r, g, b] = SPEED_CLASS_RGB[speed_class(f64::from(*v), a_omega)];
-                    rerun::Color::from_rgb(r, g, b)
-                });
-                let points = rerun::Points3D::new((0..x.len()).map(|i| [x[i], y[i], z[i]]))
-                    .with_radii(r)
-                    .with_colors(colors.collect::<Vec<_>>());
-                self.rec.log("/cell/grains", &points).map_err(|e| log_err("/cell/grains", e))?;
-                Ok(true)
-            }
-            TopicKey::CameraImage(cam) => {
-                let entity = match cam {
-                    Camera::A => "/camera/a",
-                    Camera::B => "/camera/b",
-                };
-                let Some(img) = dec::<s::Image>(cdr) else { return Ok(false) };
-                if img.encoding != "mono8" || !self.due(entity, t_ns, self.options.image_rate_hz) {
-                    return Ok(false);
-                }
-                let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
-                if step < w || img.data.len() < step * h {
-                    return Ok(false);
-                }
-                let pixels: Vec<u8> = if step == w {
-                    img.data[..w * h].to_vec()
-                } else {
-                    img.data.chunks(step).take(h).flat_map(|row| row[..w].iter().copied()).collect()
-                };
-                let image = rerun::Image::from_l8(pixels, [img.width, img.height]);
-                self.rec.log(entity, &image).map_err(|e| log_err(entity, e))?;
-                Ok(true)
-            }
-            TopicKey::PistonAccel(p) => {
-                let Some(imu) = dec::<s::Imu>(cdr) else { return Ok(false) };
-                let entity = match p {
-                    Piston::Bottom => "/sensors/piston/bottom/accel",
-                    Piston::Top => "/sensors/piston/top/accel",
-                };
-                self.scalar(entity, t_ns, imu.linear_acceleration.z)
-            }
-            TopicKey::PistonState(p) => {
-                let Some(st) = dec::<sg::PistonState>(cdr) else { return Ok(false) };
-                let (pos, force, power, boxed) = match p {
-                    Piston::Bottom => (
-                        "/sensors/piston/bottom/position",
-                        "/sensors/piston/bottom/grain_force",
-                        "/sensors/piston/bottom/injected_power",
-                        "/cell/pistons/bottom",
-                    ),
-                    Piston::Top => (
-                        "/sensors/piston/top/position",
-                        "/sensors/piston/top/grain_force",
-                        "/sensors/piston/top/injected_power",
-                        "/cell/pistons/top",
-                    ),
-                };
-                let mut shown = self.scalar(pos, t_ns, st.position_m)?;
-                shown |= self.scalar(force, t_ns, st.grain_force_n)?;
-                shown |= self.scalar(power, t_ns, st.injected_power_w)?;
-                if let Some(cell) = self.cell {
-                    let rate = self.options.scalar_rate_hz;
-                    if self.due(boxed, t_ns, rate) {
-                        let th = self.options.piston_thickness_m;
-                        let zc = match p {
-                            Piston::Bottom => st.position_m - th / 2.0,
-                            Piston::Top => st.position_m + th / 2.0,
-                        };
-                        let b = rerun::Boxes3D::from_centers_and_half_sizes(
-                            [[0.0, 0.0, zc as f32]],
-                            [[
-                                (cell.width_x_m / 2.0) as f32,
-                                (cell.width_y_m / 2.0) as f32,
-                                (th / 2.0) as f32,
-                            ]],
-                        )
-                        .with_colors([rerun::Color::from_rgb(160, 160, 170)])
-                        .with_fill_mode(rerun::FillMode::Solid);
-                        self.rec.log(boxed, &b).map_err(|e| log_err(boxed, e))?;
-                        if cell.whole_box && p == Piston::Bottom {
-                            let dz = st.position_m + cell.piston_gap_m / 2.0;
-                            self.rec
-                                .log("/cell/walls", &walls_box(&cell, dz))
-                                .map_err(|e| log_err("/cell/walls", e))?;
-                        }
-                        shown = true;
-                    }
-                }
-                Ok(shown)
-            }
-            TopicKey::WallForce(w) => {
-                let Some(f) = dec::<g::WrenchStamped>(cdr) else { return Ok(false) };
-                let v = &f.wrench.force;
-                let entity = match w {
-                    Wall::Bottom => "/sensors/wall/bottom/force",
-                    Wall::Top => "/sensors/wall/top/force",
-                    Wall::XMinus => "/sensors/wall/x_minus/force",
-                    Wall::XPlus => "/sensors/wall/x_plus/force",
-                    Wall::YMinus => "/sensors/wall/y_minus/force",
-                    Wall::YPlus => "/sensors/wall/y_plus/force",
-                };
-                self.scalar(entity, t_ns, (v.x * v.x + v.y * v.y + v.z * v.z).sqrt())
-            }
-            TopicKey::Gravity => {
-                let Some(a) = dec::<g::AccelStamped>(cdr) else { return Ok(false) };
-                let v = &a.accel.linear;
-                self.scalar("/sensors/gravity", t_ns, (v.x * v.x + v.y * v.y + v.z * v.z).sqrt())
-            }
-            TopicKey::DriveState => {
-                let Some(d) = dec::<sg::DriveState>(cdr) else { return Ok(false) };
-                let amplitude = d.bottom_amplitude_m.max(d.top_amplitude_m);
-                self.a_omega_mps = peak_drive_speed_mps(amplitude, d.frequency_hz);
-                let mut shown = self.scalar("/drive/bottom/amplitude", t_ns, d.bottom_amplitude_m)?;
-                shown |= self.scalar("/drive/top/amplitude", t_ns, d.top_amplitude_m)?;
-                shown |= self.scalar("/drive/frequency", t_ns, d.frequency_hz)?;
-                Ok(shown)
-            }
-            TopicKey::Science => {
-                let Some(s) = dec::<sg::ScienceTelemetry>(cdr) else { return Ok(false) };
-                let mut shown = self.scalar("/science/ks", t_ns, s.ks_statistic_z)?;
-                shown |= self.scalar("/science/ks_threshold", t_ns, s.ks_threshold)?;
-                shown |= self.scalar("/science/temperature", t_ns, s.granular_temperature_j)?;
-                shown |= self.scalar("/science/cluster_z", t_ns, s.cluster_z_m)?;
-                shown |= self.scalar("/science/packing_fraction", t_ns, s.packing_fraction)?;
-                shown |= self.scalar("/science/regime", t_ns, f64::from(s.regime))?;
-                Ok(shown)
-            }
-            TopicKey::DriveCommand => {
-                let Some(c) = dec::<sg::DriveCommand>(cdr) else { return Ok(false) };
-                let text = format!(
-                    "command {}: piston {} A = {} m, f = {} Hz, phase {} rad, ramp {} s",
-                    c.id, c.piston, c.amplitude_m, c.frequency_hz, c.phase_rad, c.ramp_s
-                );
-                self.text("/log/commands", text, "INFO")
-            }
-            TopicKey::DriveAck => {
-                let Some(a) = dec::<sg::CommandAck>(cdr) else { return Ok(false) };
-                let text = if a.accepted {
-                    format!("ack {}: accepted, effective at {:.6} s", a.id, a.effective_time.as_secs_f64())
-                } else {
-                    format!("ack {}: rejected: {}", a.id, a.reason)
-                };
-                self.text("/log/commands", text, if a.accepted { "INFO" } else { "WARN" })
-            }
-            TopicKey::ProtocolEvents => {
-                let Some(e) = dec::<sg::ProtocolEvent>(cdr) else { return Ok(false) };
-                let level = if e.kind == sg::ProtocolEvent::CHECK_FAILED { "WARN" } else { "INFO" };
-                self.text("/log/protocol", format!("[{}] {}: {}", e.step_index, e.step_name, e.text), level)
-            }
-            TopicKey::Diagnostics => {
-                let Some(d) = dec::<msgs::diagnostic_msgs::DiagnosticArray>(cdr) else { return Ok(false) };
-                let mut shown = false;
-                for s in d.status {
-                    let values: Vec<String> =
-                        s.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
-                    let level = if s.level == 0 { "INFO" } else { "WARN" };
-                    shown |= self.text(
-                        "/log/diagnostics",
-                        format!("{}: {} ({})", s.name, s.message, values.join(", ")),
-                        level,
-                    )?;
-                }
-                Ok(shown)
-            }
+            TopicKey::CellGrains => self.log_grains(cdr),
+            TopicKey::CameraImage(cam) => self.log_camera_image(cam, t_ns, cdr),
+            TopicKey::PistonAccel(p) => self.log_piston_accel(p, t_ns, cdr),
+            TopicKey::PistonState(p) => self.log_piston_state(p, t_ns, cdr),
+            TopicKey::WallForce(w) => self.log_wall_force(w, t_ns, cdr),
+            TopicKey::Gravity => self.log_gravity(t_ns, cdr),
+            TopicKey::DriveState => self.log_drive_state(t_ns, cdr),
+            TopicKey::Science => self.log_science(t_ns, cdr),
+            TopicKey::DriveCommand => self.log_drive_command(cdr),
+            TopicKey::DriveAck => self.log_drive_ack(cdr),
+            TopicKey::ProtocolEvents => self.log_protocol_event(cdr),
+            TopicKey::Diagnostics => self.log_diagnostics(cdr),
             // No view: the clock is the timeline itself; full-rate sample batches, impacts and
             // camera calibration stay in the recording.
             TopicKey::Clock
@@ -531,6 +364,218 @@ impl RerunLogger {
             | TopicKey::DriveSet => Ok(false),
         }
     }
+
+    /// `cell/grains` (PointCloud2): every k-th frame as points, coloured by |v_z| class.
+    fn log_grains(&mut self, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(cloud) = decode::<s::PointCloud2>(cdr) else { return Ok(false) };
+        self.grains_frames += 1;
+        if !(self.grains_frames - 1).is_multiple_of(u64::from(self.options.grains_every)) {
+            return Ok(false);
+        }
+        let field = |n: &str| cloud.f32_field(n);
+        let (Some(x), Some(y), Some(z), Some(r)) = (field("x"), field("y"), field("z"), field("radius"))
+        else {
+            return Ok(false);
+        };
+        let vz = field("vz").unwrap_or_else(|| vec![0.0; x.len()]);
+        let a_omega = self.a_omega_mps;
+        let colors = vz.iter().map(|v| {
+            let [r, g, b] = SPEED_CLASS_RGB[speed_class(f64::from(*v), a_omega)];
+            rerun::Color::from_rgb(r, g, b)
+        });
+        let points = rerun::Points3D::new((0..x.len()).map(|i| [x[i], y[i], z[i]]))
+            .with_radii(r)
+            .with_colors(colors.collect::<Vec<_>>());
+        self.rec.log("/cell/grains", &points).map_err(|e| log_err("/cell/grains", e))?;
+        Ok(true)
+    }
+
+    /// A camera's image (Image, mono8 only), at most at the image rate.
+    fn log_camera_image(&mut self, cam: Camera, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let entity = match cam {
+            Camera::A => "/camera/a",
+            Camera::B => "/camera/b",
+        };
+        let Some(img) = decode::<s::Image>(cdr) else { return Ok(false) };
+        if img.encoding != "mono8" || !self.due(entity, t_ns, self.options.image_rate_hz) {
+            return Ok(false);
+        }
+        let Some(pixels) = mono8_pixels(&img) else { return Ok(false) };
+        let image = rerun::Image::from_l8(pixels, [img.width, img.height]);
+        self.rec.log(entity, &image).map_err(|e| log_err(entity, e))?;
+        Ok(true)
+    }
+
+    /// A piston's shaft acceleration (Imu): its z component.
+    fn log_piston_accel(&mut self, p: Piston, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(imu) = decode::<s::Imu>(cdr) else { return Ok(false) };
+        let entity = match p {
+            Piston::Bottom => "/sensors/piston/bottom/accel",
+            Piston::Top => "/sensors/piston/top/accel",
+        };
+        self.scalar(entity, t_ns, imu.linear_acceleration.z)
+    }
+
+    /// A piston's state (PistonState): position, grain force and injected power as plots, and
+    /// the piston box (with the walls in whole-box mode) once the cell is known.
+    fn log_piston_state(&mut self, p: Piston, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(st) = decode::<sg::PistonState>(cdr) else { return Ok(false) };
+        let (pos, force, power) = match p {
+            Piston::Bottom => (
+                "/sensors/piston/bottom/position",
+                "/sensors/piston/bottom/grain_force",
+                "/sensors/piston/bottom/injected_power",
+            ),
+            Piston::Top => (
+                "/sensors/piston/top/position",
+                "/sensors/piston/top/grain_force",
+                "/sensors/piston/top/injected_power",
+            ),
+        };
+        let mut shown = self.scalar(pos, t_ns, st.position_m)?;
+        shown |= self.scalar(force, t_ns, st.grain_force_n)?;
+        shown |= self.scalar(power, t_ns, st.injected_power_w)?;
+        shown |= self.log_piston_box(p, t_ns, st.position_m)?;
+        Ok(shown)
+    }
+
+    /// The box of piston `p` with its face at `position_m` (and, for the bottom piston in
+    /// whole-box mode, the walls), at most at the scalar rate; nothing before the cell is known.
+    fn log_piston_box(&mut self, p: Piston, t_ns: i64, position_m: f64) -> Result<bool, RerunError> {
+        let entity = match p {
+            Piston::Bottom => "/cell/pistons/bottom",
+            Piston::Top => "/cell/pistons/top",
+        };
+        let Some(cell) = self.cell else { return Ok(false) };
+        if !self.due(entity, t_ns, self.options.scalar_rate_hz) {
+            return Ok(false);
+        }
+        let th = self.options.piston_thickness_m;
+        let zc = match p {
+            Piston::Bottom => position_m - th / 2.0,
+            Piston::Top => position_m + th / 2.0,
+        };
+        let b = rerun::Boxes3D::from_centers_and_half_sizes(
+            [[0.0, 0.0, zc as f32]],
+            [[(cell.width_x_m / 2.0) as f32, (cell.width_y_m / 2.0) as f32, (th / 2.0) as f32]],
+        )
+        .with_colors([rerun::Color::from_rgb(160, 160, 170)])
+        .with_fill_mode(rerun::FillMode::Solid);
+        self.rec.log(entity, &b).map_err(|e| log_err(entity, e))?;
+        if cell.whole_box && p == Piston::Bottom {
+            let dz = position_m + cell.piston_gap_m / 2.0;
+            self.rec.log("/cell/walls", &walls_box(&cell, dz)).map_err(|e| log_err("/cell/walls", e))?;
+        }
+        Ok(true)
+    }
+
+    /// A wall's force sensor (WrenchStamped): |F|.
+    fn log_wall_force(&mut self, w: Wall, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(f) = decode::<g::WrenchStamped>(cdr) else { return Ok(false) };
+        let v = &f.wrench.force;
+        let entity = match w {
+            Wall::Bottom => "/sensors/wall/bottom/force",
+            Wall::Top => "/sensors/wall/top/force",
+            Wall::XMinus => "/sensors/wall/x_minus/force",
+            Wall::XPlus => "/sensors/wall/x_plus/force",
+            Wall::YMinus => "/sensors/wall/y_minus/force",
+            Wall::YPlus => "/sensors/wall/y_plus/force",
+        };
+        self.scalar(entity, t_ns, (v.x * v.x + v.y * v.y + v.z * v.z).sqrt())
+    }
+
+    /// The residual gravity (AccelStamped): |g|.
+    fn log_gravity(&mut self, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(a) = decode::<g::AccelStamped>(cdr) else { return Ok(false) };
+        let v = &a.accel.linear;
+        self.scalar("/sensors/gravity", t_ns, (v.x * v.x + v.y * v.y + v.z * v.z).sqrt())
+    }
+
+    /// The drive state (DriveState): amplitudes and frequency as plots; sets the peak piston
+    /// speed A·ω that colours the grains.
+    fn log_drive_state(&mut self, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(d) = decode::<sg::DriveState>(cdr) else { return Ok(false) };
+        let amplitude = d.bottom_amplitude_m.max(d.top_amplitude_m);
+        self.a_omega_mps = peak_drive_speed_mps(amplitude, d.frequency_hz);
+        let mut shown = self.scalar("/drive/bottom/amplitude", t_ns, d.bottom_amplitude_m)?;
+        shown |= self.scalar("/drive/top/amplitude", t_ns, d.top_amplitude_m)?;
+        shown |= self.scalar("/drive/frequency", t_ns, d.frequency_hz)?;
+        Ok(shown)
+    }
+
+    /// The science telemetry (ScienceTelemetry): one plot per quantity.
+    fn log_science(&mut self, t_ns: i64, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(s) = decode::<sg::ScienceTelemetry>(cdr) else { return Ok(false) };
+        let mut shown = self.scalar("/science/ks", t_ns, s.ks_statistic_z)?;
+        shown |= self.scalar("/science/ks_threshold", t_ns, s.ks_threshold)?;
+        shown |= self.scalar("/science/temperature", t_ns, s.granular_temperature_j)?;
+        shown |= self.scalar("/science/cluster_z", t_ns, s.cluster_z_m)?;
+        shown |= self.scalar("/science/packing_fraction", t_ns, s.packing_fraction)?;
+        shown |= self.scalar("/science/regime", t_ns, f64::from(s.regime))?;
+        Ok(shown)
+    }
+
+    /// A drive command (DriveCommand): one line in the command log.
+    fn log_drive_command(&mut self, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(c) = decode::<sg::DriveCommand>(cdr) else { return Ok(false) };
+        let text = format!(
+            "command {}: piston {} A = {} m, f = {} Hz, phase {} rad, ramp {} s",
+            c.id, c.piston, c.amplitude_m, c.frequency_hz, c.phase_rad, c.ramp_s
+        );
+        self.text("/log/commands", text, "INFO")
+    }
+
+    /// A command acknowledgement (CommandAck): one line in the command log, a warning if rejected.
+    fn log_drive_ack(&mut self, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(a) = decode::<sg::CommandAck>(cdr) else { return Ok(false) };
+        let text = if a.accepted {
+            format!("ack {}: accepted, effective at {:.6} s", a.id, a.effective_time.as_secs_f64())
+        } else {
+            format!("ack {}: rejected: {}", a.id, a.reason)
+        };
+        self.text("/log/commands", text, if a.accepted { "INFO" } else { "WARN" })
+    }
+
+    /// A protocol event (ProtocolEvent): one line in the protocol log, a warning if a check failed.
+    fn log_protocol_event(&mut self, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(e) = decode::<sg::ProtocolEvent>(cdr) else { return Ok(false) };
+        let level = if e.kind == sg::ProtocolEvent::CHECK_FAILED { "WARN" } else { "INFO" };
+        self.text("/log/protocol", format!("[{}] {}: {}", e.step_index, e.step_name, e.text), level)
+    }
+
+    /// The diagnostics (DiagnosticArray): one line per status in the diagnostics log.
+    fn log_diagnostics(&mut self, cdr: &[u8]) -> Result<bool, RerunError> {
+        let Some(d) = decode::<msgs::diagnostic_msgs::DiagnosticArray>(cdr) else { return Ok(false) };
+        let mut shown = false;
+        for s in d.status {
+            let values: Vec<String> = s.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
+            let level = if s.level == 0 { "INFO" } else { "WARN" };
+            shown |= self.text(
+                "/log/diagnostics",
+                format!("{}: {} ({})", s.name, s.message, values.join(", ")),
+                level,
+            )?;
+        }
+        Ok(shown)
+    }
+}
+
+/// The message in `cdr` as a `T`, or `None` if it does not decode as one.
+fn decode<T: RosMessage>(cdr: &[u8]) -> Option<T> {
+    decode_cdr::<T>(cdr).ok()
+}
+
+/// The pixels of a mono8 image, row padding removed; `None` if the rows do not fit the data.
+fn mono8_pixels(img: &s::Image) -> Option<Vec<u8>> {
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    if step < w || img.data.len() < step * h {
+        return None;
+    }
+    Some(if step == w {
+        img.data[..w * h].to_vec()
+    } else {
+        img.data.chunks(step).take(h).flat_map(|row| row[..w].iter().copied()).collect()
+    })
 }
 
 fn walls_box(cell: &CellDims, dz_m: f64) -> rerun::Boxes3D {

@@ -49,7 +49,7 @@ use msgs::catalogue::{Catalogue, Direction, TopicSpec};
 use msgs::qos::Durability;
 use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
-use crate::bus::inbox::{inbox, InboxReceiver};
+use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
 use crate::bus::{
     BusConfig, BusError, Counters, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
     COMMAND_QUEUE_FACTOR,
@@ -306,135 +306,35 @@ impl ZenohTransport {
         }
         let session = open_session(zenoh_config)?;
         let node = node_identity(&session, cfg);
-        let mut tokens = vec![declare_token(&session, &cfg.node_name, node.node_token())?];
-        let mut next_entity_id = 1u64;
-        let mut take_id = || {
-            let id = next_entity_id;
-            next_entity_id += 1;
-            id
+        let mut entities = NodeEntities {
+            session: &session,
+            node: &node,
+            domain_id: cfg.domain_id,
+            tokens: vec![declare_token(&session, &cfg.node_name, node.node_token())?],
+            next_entity_id: 1,
         };
-
-        let mut outlets = HashMap::new();
-        let mut worker_outlets = Vec::new();
-        for spec in catalogue.by_direction(Direction::Published) {
-            let key = owned_key(&spec.name, topic_key(cfg.domain_id, spec)?)?;
-            let builder = session.declare_publisher(key).congestion_control(CongestionControl::Drop);
-            let publisher = match spec.qos.durability {
-                Durability::Volatile => builder.wait().map(AnyPublisher::Plain),
-                Durability::TransientLocal => builder
-                    .cache(CacheConfig::default().max_samples(spec.qos.depth().max(1) as usize))
-                    .sample_miss_detection(
-                        MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT_PERIOD),
-                    )
-                    .publisher_detection()
-                    .wait()
-                    .map(AnyPublisher::Cached),
-            }
-            .map_err(|e| declare(&spec.name, format!("publisher: {e}")))?;
-            let (token, gid) = entity_token(&node, take_id(), EntityKind::Publisher, spec)?;
-            tokens.push(declare_token(&session, &spec.name, token)?);
-            outlets.insert(spec.name.clone(), worker_outlets.len());
-            worker_outlets.push(Outlet { publisher, gid, sequence_number: 0 });
-        }
+        let (outlets, worker_outlets) = entities.publishers(catalogue)?;
 
         let counters = Arc::new(Counters::default());
         // Commands wait here for the node's poll (131 072 by default; beyond, discarded and counted).
         let (incoming_tx, incoming) = inbox(cfg.queue_depth.saturating_mul(COMMAND_QUEUE_FACTOR));
-
-        let mut subscriber = None;
-        if let Some(spec) = catalogue.by_direction(Direction::Subscribed).next() {
-            let key = owned_key(&spec.name, topic_key(cfg.domain_id, spec)?)?;
-            let topic = spec.name.clone();
-            let tx = incoming_tx.clone();
-            let c = Arc::clone(&counters);
-            let sub = session
-                .declare_subscriber(key)
-                .callback(move |sample| {
-                    c.received.fetch_add(1, Ordering::Relaxed);
-                    let message = Incoming::Message {
-                        topic: topic.clone(),
-                        cdr: sample.payload().to_bytes().into_owned(),
-                        received_unix_ns: unix_now_ns(),
-                    };
-                    if tx.try_send(message).is_err() {
-                        c.discarded.fetch_add(1, Ordering::Relaxed);
-                    }
-                })
-                .wait()
-                .map_err(|e| declare(&spec.name, format!("subscriber: {e}")))?;
-            let (token, _) = entity_token(&node, take_id(), EntityKind::Subscription, spec)?;
-            tokens.push(declare_token(&session, &spec.name, token)?);
-            subscriber = Some(sub);
-        }
-
+        let subscriber = entities.command_subscriber(catalogue, &incoming_tx, &counters)?;
         let pending: Arc<Mutex<HashMap<u64, Pending>>> = Arc::default();
-        let mut queryable = None;
-        if let Some(spec) = catalogue.by_direction(Direction::Service).next() {
-            let key = owned_key(&spec.name, topic_key(cfg.domain_id, spec)?)?;
-            let service = spec.name.clone();
-            let tx = incoming_tx.clone();
-            let c = Arc::clone(&counters);
-            let waiting = Arc::clone(&pending);
-            let depth = cfg.queue_depth;
-            let next_token = AtomicU64::new(1);
-            let q = session
-                .declare_queryable(key)
-                .complete(true)
-                .callback(move |query| {
-                    c.received.fetch_add(1, Ordering::Relaxed);
-                    let cdr = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                    let request = query.attachment().and_then(|a| Attachment::decode(&a.to_bytes()).ok());
-                    let token = next_token.fetch_add(1, Ordering::Relaxed);
-                    let Ok(mut map) = waiting.lock() else {
-                        c.discarded.fetch_add(1, Ordering::Relaxed);
-                        return;
-                    };
-                    if map.len() >= depth {
-                        // Too many unanswered requests: dropping the query ends it without a
-                        // reply, which the client sees as a failed call.
-                        c.discarded.fetch_add(1, Ordering::Relaxed);
-                        return;
-                    }
-                    map.insert(token, Pending { query, request });
-                    let message = Incoming::Request {
-                        service: service.clone(),
-                        cdr,
-                        token: ReplyToken(token),
-                        received_unix_ns: unix_now_ns(),
-                    };
-                    if tx.try_send(message).is_err() {
-                        map.remove(&token);
-                        c.discarded.fetch_add(1, Ordering::Relaxed);
-                    }
-                })
-                .wait()
-                .map_err(|e| declare(&spec.name, format!("queryable: {e}")))?;
-            let (token, _) = entity_token(&node, take_id(), EntityKind::ServiceServer, spec)?;
-            tokens.push(declare_token(&session, &spec.name, token)?);
-            queryable = Some(q);
-        }
+        let queryable =
+            entities.service_queryable(catalogue, &incoming_tx, &counters, &pending, cfg.queue_depth)?;
         drop(incoming_tx);
 
-        let (jobs, job_rx) = mpsc::sync_channel::<Job>(cfg.queue_depth);
-        let worker_error: Arc<Mutex<Option<String>>> = Arc::default();
-        let worker = {
-            let c = Arc::clone(&counters);
-            let err = Arc::clone(&worker_error);
-            std::thread::Builder::new()
-                .name("zenoh-publish".to_string())
-                .spawn(move || run_worker(job_rx, worker_outlets, &c, &err))
-                .map_err(|e| setup(format!("spawning the zenoh-publish thread: {e}")))?
-        };
-
+        let worker = spawn_worker(cfg.queue_depth, worker_outlets, &counters)?;
+        let tokens = entities.tokens;
         Ok(Self {
             session,
-            jobs: Some(jobs),
-            worker: Some(worker),
+            jobs: Some(worker.jobs),
+            worker: Some(worker.thread),
             outlets,
             counters,
             incoming,
             pending,
-            worker_error,
+            worker_error: worker.error,
             _subscriber: subscriber,
             _queryable: queryable,
             _tokens: tokens,
@@ -450,6 +350,203 @@ impl ZenohTransport {
         let message = self.worker_error.lock().ok().and_then(|e| e.clone());
         message.map(|message| BusError::Stopped { transport: NAME, message })
     }
+}
+
+/// The node's entities as they are declared: the session, the node's identity, the liveliness
+/// tokens declared so far and the id of the next entity (from 1, in declaration order).
+struct NodeEntities<'a> {
+    session: &'a Session,
+    node: &'a NodeIdentity,
+    domain_id: u32,
+    tokens: Vec<LivelinessToken>,
+    next_entity_id: u64,
+}
+
+impl NodeEntities<'_> {
+    /// The data key of `spec` in this node's domain.
+    fn key(&self, spec: &TopicSpec) -> Result<KeyExpr<'static>, BusError> {
+        owned_key(&spec.name, topic_key(self.domain_id, spec)?)
+    }
+
+    /// Declares the liveliness token of the next entity (`kind`, on `spec`); returns its GID.
+    fn announce(&mut self, kind: EntityKind, spec: &TopicSpec) -> Result<[u8; GID_LEN], BusError> {
+        let entity_id = self.next_entity_id;
+        self.next_entity_id += 1;
+        let (token, gid) = entity_token(self.node, entity_id, kind, spec)?;
+        self.tokens.push(declare_token(self.session, &spec.name, token)?);
+        Ok(gid)
+    }
+
+    /// Declares one publisher per published topic of `catalogue`, each with its `MP` token;
+    /// returns the outlet index of each topic (by ROS name) and the outlets.
+    fn publishers(
+        &mut self,
+        catalogue: &Catalogue,
+    ) -> Result<(HashMap<String, usize>, Vec<Outlet>), BusError> {
+        let mut outlets = HashMap::new();
+        let mut worker_outlets = Vec::new();
+        for spec in catalogue.by_direction(Direction::Published) {
+            let publisher = self.publisher(spec)?;
+            let gid = self.announce(EntityKind::Publisher, spec)?;
+            outlets.insert(spec.name.clone(), worker_outlets.len());
+            worker_outlets.push(Outlet { publisher, gid, sequence_number: 0 });
+        }
+        Ok((outlets, worker_outlets))
+    }
+
+    /// Declares the publisher of `spec`: plain when VOLATILE, advanced (cache of `depth`
+    /// samples, publisher detection, heartbeat) when TRANSIENT_LOCAL.
+    fn publisher(&self, spec: &TopicSpec) -> Result<AnyPublisher, BusError> {
+        let key = self.key(spec)?;
+        let builder = self.session.declare_publisher(key).congestion_control(CongestionControl::Drop);
+        match spec.qos.durability {
+            Durability::Volatile => builder.wait().map(AnyPublisher::Plain),
+            Durability::TransientLocal => builder
+                .cache(CacheConfig::default().max_samples(spec.qos.depth().max(1) as usize))
+                .sample_miss_detection(MissDetectionConfig::default().sporadic_heartbeat(HEARTBEAT_PERIOD))
+                .publisher_detection()
+                .wait()
+                .map(AnyPublisher::Cached),
+        }
+        .map_err(|e| declare(&spec.name, format!("publisher: {e}")))
+    }
+
+    /// Declares the subscriber on the catalogue's (first) subscribed topic, the drive commands,
+    /// with its `MS` token: each sample goes to `tx` as an [`Incoming::Message`].
+    fn command_subscriber(
+        &mut self,
+        catalogue: &Catalogue,
+        tx: &InboxSender,
+        counters: &Arc<Counters>,
+    ) -> Result<Option<Subscriber<()>>, BusError> {
+        let Some(spec) = catalogue.by_direction(Direction::Subscribed).next() else { return Ok(None) };
+        let key = self.key(spec)?;
+        let topic = spec.name.clone();
+        let tx = tx.clone();
+        let c = Arc::clone(counters);
+        let sub = self
+            .session
+            .declare_subscriber(key)
+            .callback(move |sample| {
+                c.received.fetch_add(1, Ordering::Relaxed);
+                let message = Incoming::Message {
+                    topic: topic.clone(),
+                    cdr: sample.payload().to_bytes().into_owned(),
+                    received_unix_ns: unix_now_ns(),
+                };
+                if tx.try_send(message).is_err() {
+                    c.discarded.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .map_err(|e| declare(&spec.name, format!("subscriber: {e}")))?;
+        self.announce(EntityKind::Subscription, spec)?;
+        Ok(Some(sub))
+    }
+
+    /// Declares the complete queryable on the catalogue's (first) service, SetDrive, with its
+    /// `SS` token: each query waits in `pending` (at most `depth`) and goes to `tx` as an
+    /// [`Incoming::Request`].
+    fn service_queryable(
+        &mut self,
+        catalogue: &Catalogue,
+        tx: &InboxSender,
+        counters: &Arc<Counters>,
+        pending: &Arc<Mutex<HashMap<u64, Pending>>>,
+        depth: usize,
+    ) -> Result<Option<Queryable<()>>, BusError> {
+        let Some(spec) = catalogue.by_direction(Direction::Service).next() else { return Ok(None) };
+        let key = self.key(spec)?;
+        let requests = RequestQueue {
+            service: spec.name.clone(),
+            tx: tx.clone(),
+            counters: Arc::clone(counters),
+            waiting: Arc::clone(pending),
+            depth,
+            next_token: AtomicU64::new(1),
+        };
+        let q = self
+            .session
+            .declare_queryable(key)
+            .complete(true)
+            .callback(move |query| requests.accept(query))
+            .wait()
+            .map_err(|e| declare(&spec.name, format!("queryable: {e}")))?;
+        self.announce(EntityKind::ServiceServer, spec)?;
+        Ok(Some(q))
+    }
+}
+
+/// What the service queryable's callback holds: where requests wait for
+/// [`Transport::respond`] and where the node hears of them.
+struct RequestQueue {
+    service: String,
+    tx: InboxSender,
+    counters: Arc<Counters>,
+    waiting: Arc<Mutex<HashMap<u64, Pending>>>,
+    /// Most unanswered requests.
+    depth: usize,
+    next_token: AtomicU64,
+}
+
+impl RequestQueue {
+    /// Keeps `query` under a new token and hands it to the node as an [`Incoming::Request`];
+    /// counts it as discarded (and drops it, a failed call for the client) when either is full.
+    fn accept(&self, query: Query) {
+        let c = &self.counters;
+        c.received.fetch_add(1, Ordering::Relaxed);
+        let cdr = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let request = query.attachment().and_then(|a| Attachment::decode(&a.to_bytes()).ok());
+        let token = self.next_token.fetch_add(1, Ordering::Relaxed);
+        let Ok(mut map) = self.waiting.lock() else {
+            c.discarded.fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        if map.len() >= self.depth {
+            // Too many unanswered requests: dropping the query ends it without a
+            // reply, which the client sees as a failed call.
+            c.discarded.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        map.insert(token, Pending { query, request });
+        let message = Incoming::Request {
+            service: self.service.clone(),
+            cdr,
+            token: ReplyToken(token),
+            received_unix_ns: unix_now_ns(),
+        };
+        if self.tx.try_send(message).is_err() {
+            map.remove(&token);
+            c.discarded.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The `zenoh-publish` worker as started: its job queue, its thread and where it records its
+/// first error.
+struct PublishWorker {
+    jobs: SyncSender<Job>,
+    thread: JoinHandle<()>,
+    error: Arc<Mutex<Option<String>>>,
+}
+
+/// Starts the `zenoh-publish` worker over `outlets` with a job queue of `queue_depth`.
+fn spawn_worker(
+    queue_depth: usize,
+    outlets: Vec<Outlet>,
+    counters: &Arc<Counters>,
+) -> Result<PublishWorker, BusError> {
+    let (jobs, job_rx) = mpsc::sync_channel::<Job>(queue_depth);
+    let worker_error: Arc<Mutex<Option<String>>> = Arc::default();
+    let worker = {
+        let c = Arc::clone(counters);
+        let err = Arc::clone(&worker_error);
+        std::thread::Builder::new()
+            .name("zenoh-publish".to_string())
+            .spawn(move || run_worker(job_rx, outlets, &c, &err))
+            .map_err(|e| setup(format!("spawning the zenoh-publish thread: {e}")))?
+    };
+    Ok(PublishWorker { jobs, thread: worker, error: worker_error })
 }
 
 /// The worker: drains the job queue onto the network until every sender is gone.

@@ -3,13 +3,13 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 const BRIDGE: &str = env!("CARGO_BIN_EXE_bridge");
 
 fn reference() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/reference/quick-start.mcap")
+    testkit::repo_root().join("recordings/reference/quick-start.mcap")
 }
 
 /// Runs `bridge replay <args>`; returns stderr after checking that it failed cleanly.
@@ -26,10 +26,8 @@ fn refused(args: &[&str]) -> String {
 fn bad_replay_arguments_are_named() {
     let rec = reference();
     let rec = rec.to_str().unwrap();
-    let out_dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("cli_errors");
-    std::fs::create_dir_all(&out_dir).unwrap();
+    let out_dir = testkit::temp_dir!("replay");
     let out = out_dir.join("never.mcap");
-    let _ = std::fs::remove_file(&out);
     let out_s = out.to_str().unwrap();
     for (args, names) in [
         (vec![rec, "--to-mcap", out_s, "--settle-s", "61"], "--settle-s"),

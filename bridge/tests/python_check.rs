@@ -1,4 +1,4 @@
-//! The recorder's file passes `scripts/check_mcap.py` (ROS 2's Python MCAP reader and
+//! The recorder's file passes `scripts/oracles/check_mcap.py` (ROS 2's Python MCAP reader and
 //! mcap_ros2's CDR decoder), and the check rejects files that break the convention.
 //!
 //! Needs ./.venv from `scripts/setup-python.sh`; without it the tests print a notice and pass.
@@ -13,31 +13,14 @@ use std::process::{Command, Output};
 use bridge::record::{McapRecorder, RecorderOptions};
 use common::*;
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
 /// The venv's Python, or `None` (with a notice) when setup-python.sh has not been run.
-fn venv_python() -> Option<PathBuf> {
-    let python = repo_root().join(".venv/bin/python");
-    if python.exists() {
-        Some(python)
-    } else {
-        eprintln!(
-            "SKIPPED: {} not found; run scripts/setup-python.sh to enable the Python MCAP check",
-            python.display()
-        );
-        None
-    }
+fn python_or_skip() -> Option<PathBuf> {
+    testkit::python::existing_venv_python("the Python MCAP check")
 }
 
 fn check(python: &Path, file: &Path, extra: &[&str]) -> Output {
-    let output = Command::new(python)
-        .arg(repo_root().join("scripts/check_mcap.py"))
-        .arg(file)
-        .args(extra)
-        .output()
-        .unwrap();
+    let output =
+        Command::new(python).arg(testkit::oracle("check_mcap.py")).arg(file).args(extra).output().unwrap();
     eprintln!(
         "check_mcap {} {extra:?} -> {}\n{}{}",
         file.display(),
@@ -70,7 +53,7 @@ fn write_file(name: &str, payload: impl Fn(u64) -> Vec<u8>, log_time: impl Fn(u6
 
 #[test]
 fn recorder_output_passes_check_mcap() {
-    let Some(python) = venv_python() else { return };
+    let Some(python) = python_or_skip() else { return };
     let path = write_file("python_ok.mcap", |i| string_cdr(&format!("hello {i}")), |i| i * 10);
     let out = check(
         &python,
@@ -95,7 +78,7 @@ fn recorder_output_passes_check_mcap() {
 
 #[test]
 fn check_mcap_rejects_a_missing_topic_or_metadata() {
-    let Some(python) = venv_python() else { return };
+    let Some(python) = python_or_skip() else { return };
     let path = write_file("python_missing.mcap", |i| string_cdr(&format!("hi {i}")), |i| i);
     let out = check(&python, &path, &["--expect-topic", "/not/recorded", "--expect-metadata", "nope"]);
     assert_eq!(out.status.code(), Some(1));
@@ -106,7 +89,7 @@ fn check_mcap_rejects_a_missing_topic_or_metadata() {
 
 #[test]
 fn check_mcap_rejects_undecodable_payloads() {
-    let Some(python) = venv_python() else { return };
+    let Some(python) = python_or_skip() else { return };
     // A valid CDR header, then half of the string's length field. (mcap_ros2's decoder is
     // lenient about a length running past the end, so that would not do.)
     let path = write_file("python_undecodable.mcap", |_| vec![0x00, 0x01, 0x00, 0x00, 0x02, 0x00], |i| i);
@@ -118,7 +101,7 @@ fn check_mcap_rejects_undecodable_payloads() {
 
 #[test]
 fn check_mcap_rejects_log_time_going_back() {
-    let Some(python) = venv_python() else { return };
+    let Some(python) = python_or_skip() else { return };
     let path = write_file(
         "python_backwards.mcap",
         |i| string_cdr(&format!("t {i}")),
@@ -132,7 +115,7 @@ fn check_mcap_rejects_log_time_going_back() {
 
 #[test]
 fn check_mcap_rejects_a_truncated_file() {
-    let Some(python) = venv_python() else { return };
+    let Some(python) = python_or_skip() else { return };
     let good = write_file("python_whole.mcap", |i| string_cdr(&format!("w {i}")), |i| i);
     let bytes = std::fs::read(&good).unwrap();
     let cut = temp_path("python_cut.mcap");

@@ -13,6 +13,7 @@ use bridge::replay::{self, BusSink, McapCopySink, ReplayError, ReplayOptions, Re
 use bridge::{McapRecorder, RecorderOptions};
 use common::{machine_load, temp_path, QOS_YAML, STRING_HASH, STRING_SCHEMA, STRING_TYPE};
 use msgs::catalogue::{Catalogue, Piston, TopicKey, TopicSpec};
+use testkit::recording::{messages, metadata};
 
 /// A type no catalogue knows, with a made-up hash: it must pass through untouched.
 const FOREIGN_TYPE: &str = "acme_msgs/msg/Thing";
@@ -107,18 +108,6 @@ fn make_recording(name: &str, span_ms: u64, with_clock: bool) -> std::path::Path
     }
     rec.finish().unwrap();
     path
-}
-
-/// Every message of a file as the mcap crate's own reader sees it:
-/// (topic, sequence, log time, publish time, bytes).
-fn messages_of(bytes: &[u8]) -> Vec<(String, u32, u64, u64, Vec<u8>)> {
-    mcap::MessageStream::new(bytes)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.channel.topic.clone(), m.sequence, m.log_time, m.publish_time, m.data.into_owned())
-        })
-        .collect()
 }
 
 #[test]
@@ -221,10 +210,12 @@ fn replay_into_mcap_is_byte_for_byte_for_the_window() {
     assert!(report.truncated.is_none());
 
     let (lo, hi) = (5_250_000_000u64, 5_750_000_000u64);
-    let expected: Vec<_> =
-        messages_of(&bytes).into_iter().filter(|m| m.0 != "/clock" && (lo..hi).contains(&m.2)).collect();
+    let expected: Vec<_> = messages(&bytes)
+        .into_iter()
+        .filter(|m| m.topic != "/clock" && (lo..hi).contains(&m.log_time))
+        .collect();
     let copied_bytes = std::fs::read(&out).unwrap();
-    let copied = messages_of(&copied_bytes);
+    let copied = messages(&copied_bytes);
     assert_eq!(copied.len(), 500 + 50 + 5);
     assert_eq!(copied, expected, "messages differ from the source's in the window");
 
@@ -253,8 +244,9 @@ fn replay_into_mcap_is_byte_for_byte_for_the_window() {
     let mut want = channels(&source);
     want.retain(|c| c.0 != "/clock");
     assert_eq!(channels(&summary), want);
-    assert_eq!(summary.metadata_indexes.len(), 1);
-    let meta = mcap::read::metadata(&copied_bytes, &summary.metadata_indexes[0]).unwrap();
+    let meta = metadata(&copied_bytes);
+    assert_eq!(meta.len(), 1);
+    let meta = &meta[0];
     assert_eq!(meta.name, "spacegrains");
     assert_eq!(meta.metadata.get("seed").map(String::as_str), Some("7"));
     let header = mcap::read::LinearReader::new(&copied_bytes).unwrap().next().unwrap().unwrap();
@@ -296,7 +288,7 @@ impl ReplaySink for Collect {
 fn truncated_file_replays_what_is_readable_and_says_where() {
     let path = make_recording("whole.mcap", 1000, true);
     let bytes = std::fs::read(&path).unwrap();
-    let all = messages_of(&bytes);
+    let all = messages(&bytes);
     let cut = &bytes[..bytes.len() * 6 / 10];
     let cut_path = temp_path("cut.mcap");
     std::fs::write(&cut_path, cut).unwrap();
@@ -313,18 +305,18 @@ fn truncated_file_replays_what_is_readable_and_says_where() {
     assert!(got.0.len() > all.len() / 3 && got.0.len() < all.len(), "{} of {}", got.0.len(), all.len());
     // What was read is the source's beginning, byte for byte.
     for (g, a) in got.0.iter().zip(&all) {
-        assert_eq!((&g.0, g.1, &g.2), (&a.0, a.2, &a.4));
+        assert_eq!((&g.0, g.1, &g.2), (&a.topic, a.log_time, &a.data));
     }
     assert_eq!(t.last_log_time_ns, got.0.last().map(|m| m.1));
     // And the copy of the readable part is a complete, valid file.
-    assert_eq!(messages_of(&std::fs::read(&out).unwrap()).len(), got.0.len());
+    assert_eq!(messages(&std::fs::read(&out).unwrap()).len(), got.0.len());
 }
 
 #[test]
 fn every_cut_and_corruption_is_handled_without_panic() {
     let path = make_recording("fuzz.mcap", 300, true);
     let bytes = std::fs::read(&path).unwrap();
-    let total = messages_of(&bytes).len() as u64;
+    let total = messages(&bytes).len() as u64;
     let p = std::path::Path::new("fuzz.mcap");
     let mut previous = 0;
     let step = (bytes.len() / 300).max(1);

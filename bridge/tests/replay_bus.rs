@@ -1,6 +1,6 @@
 //! `bridge replay REC --ros2` and `bridge replay REC --zenoh CONFIG` at ×1, received by clients
 //! nobody here wrote: Eclipse Cyclone DDS (PyPI `cyclonedds`) and eclipse-zenoh (PyPI), driven
-//! by `scripts/replay_receiver.py`, which takes topics, types, definitions, QoS and type hashes
+//! by `scripts/oracles/replay_receiver.py`, which takes topics, types, definitions, QoS and type hashes
 //! from the recording itself and subscribes to every topic as a ROS 2 node would.
 //!
 //! Checked for each transport: every topic of the recording arrives with the recording's
@@ -14,24 +14,23 @@
 //! it is due; the median within 5 ms only when the load is below the core count (the figures
 //! are a CI machine's, shared with other jobs).
 //!
-//! Network safety: each test re-executes itself inside `scripts/netns.sh` (a loopback-only
+//! Network safety: each test re-executes itself inside `scripts/ci/netns.sh` (a loopback-only
 //! network namespace); Zenoh endpoints are on 127.0.0.1 only, multicast scouting off.
 //! `SPACEGRAINS_REPLAY_BUS_RECORDING=FILE` replays another recording (e.g. a longer one for
 //! the timing figures).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
-mod zenoh_support;
 
-use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::Instant;
 
 use common::machine_load;
-use zenoh_support::{in_private_netns, repo_root, venv_python_with};
+use testkit::recording::messages_by_topic;
+use testkit::{netns, repo_root, venv_python};
 
 const BRIDGE: &str = env!("CARGO_BIN_EXE_bridge");
 /// What the receiver needs from the venv.
@@ -63,10 +62,10 @@ fn replay_onto_zenoh_reaches_python_zenoh_intact_and_on_time() {
 /// Runs the test `name` for `bus` inside a private network namespace, one test at a time.
 fn in_netns(name: &str, bus: Bus) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    in_private_netns(
+    netns::run(
         name,
         || {
-            venv_python_with(IMPORTS);
+            venv_python(IMPORTS);
         },
         || replay_and_check(bus),
     );
@@ -77,25 +76,6 @@ fn recording() -> PathBuf {
         Some(p) => PathBuf::from(p),
         None => repo_root().join("recordings/reference/quick-start.mcap"),
     }
-}
-
-/// One recorded message, as the Rust `mcap` crate reads it.
-struct Recorded {
-    log_ns: u64,
-    publish_ns: u64,
-}
-
-/// The recording's messages per topic, in file order.
-fn read_recording(path: &Path) -> BTreeMap<String, Vec<Recorded>> {
-    let bytes = std::fs::read(path).unwrap();
-    let mut out: BTreeMap<String, Vec<Recorded>> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        out.entry(m.channel.topic.clone())
-            .or_default()
-            .push(Recorded { log_ns: m.log_time, publish_ns: m.publish_time });
-    }
-    out
 }
 
 /// Median, p90, p99, min and max of `v` (ms), as one line.
@@ -123,18 +103,17 @@ fn number_after(line: &str, label: &str) -> u64 {
 }
 
 fn replay_and_check(bus: Bus) {
-    let python = venv_python_with(IMPORTS);
+    let python = venv_python(IMPORTS);
     let rec = recording();
-    let expected = read_recording(&rec);
+    // The recording's messages per topic, in file order, as the Rust `mcap` crate reads them.
+    let expected = messages_by_topic(&testkit::recording::read(&rec));
     let total: usize = expected.values().map(Vec::len).sum();
-    let dir =
-        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("replay_bus-{bus:?}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = testkit::temp_dir!(&format!("{bus:?}"));
     let report_path = dir.join("received.json");
 
     // The receiver first: subscribed (and, for Zenoh, listening) before the replay joins.
     let mut receiver = Command::new(&python);
-    receiver.arg(repo_root().join("scripts/replay_receiver.py")).arg(&rec).arg("--out").arg(&report_path);
+    receiver.arg(testkit::oracle("replay_receiver.py")).arg(&rec).arg("--out").arg(&report_path);
     receiver.args(["--domain", DOMAIN, "--timeout-s", "45", "--idle-s", "5"]);
     match bus {
         Bus::Dds => receiver.arg("--dds"),
@@ -206,7 +185,7 @@ fn replay_and_check(bus: Bus) {
         assert_eq!(report["unexpected_keys"], serde_json::json!({}), "messages on keys of no recorded topic");
     }
 
-    let first_log_ns = expected.values().flatten().map(|m| m.log_ns).min().unwrap();
+    let first_log_ns = expected.values().flatten().map(|m| m.log_time).min().unwrap();
     let mut first_recv_ns = i64::MAX;
     let mut first_source_ns = i64::MAX;
     let mut counts = Vec::new();
@@ -218,7 +197,7 @@ fn replay_and_check(bus: Bus) {
         assert_eq!(received.len(), recorded.len(), "{topic}: messages received / recorded");
         // The receiver read the same file: same log times.
         let py_log: Vec<u64> = recorded_py.iter().map(|r| r[0].as_u64().unwrap()).collect();
-        assert_eq!(py_log, recorded.iter().map(|m| m.log_ns).collect::<Vec<_>>(), "{topic}");
+        assert_eq!(py_log, recorded.iter().map(|m| m.log_time).collect::<Vec<_>>(), "{topic}");
         for (i, (got, want)) in received.iter().zip(recorded_py).enumerate() {
             assert_eq!(got[4], true, "{topic} #{i}: not the recorded bytes");
             assert_eq!(got[1], want[2], "{topic} #{i}: stamp received {} / recorded {}", got[1], want[2]);
@@ -226,7 +205,7 @@ fn replay_and_check(bus: Bus) {
             if bus == Bus::Zenoh {
                 assert_eq!(
                     got[2].as_u64(),
-                    Some(recorded[i].publish_ns),
+                    Some(recorded[i].publish_time),
                     "{topic} #{i}: attachment source time"
                 );
                 assert_eq!(got[3].as_u64(), Some(i as u64 + 1), "{topic} #{i}: attachment sequence number");
@@ -250,17 +229,18 @@ fn replay_and_check(bus: Bus) {
     for (topic, recorded) in &expected {
         for (got, m) in topics[topic]["received"].as_array().unwrap().iter().zip(recorded) {
             let recv = got[0].as_i64().unwrap();
-            recv_err.push(offset_ms(recv, first_recv_ns, m.log_ns));
-            due_err.push(offset_ms(recv, schedule_origin_ns, m.log_ns));
+            recv_err.push(offset_ms(recv, first_recv_ns, m.log_time));
+            due_err.push(offset_ms(recv, schedule_origin_ns, m.log_time));
             if bus == Bus::Dds {
                 // The DDS source time stamp: the replay's wall clock when it wrote the sample.
                 let source = got[2].as_i64().unwrap();
-                source_err.push(offset_ms(source, first_source_ns, m.log_ns));
+                source_err.push(offset_ms(source, first_source_ns, m.log_time));
                 latency.push((recv - source) as f64 * 1e-6);
             }
         }
     }
-    let span_s = (expected.values().flatten().map(|m| m.log_ns).max().unwrap() - first_log_ns) as f64 * 1e-9;
+    let span_s =
+        (expected.values().flatten().map(|m| m.log_time).max().unwrap() - first_log_ns) as f64 * 1e-9;
     eprintln!("{bus:?} ×1, {total} messages over {span_s:.3} s of log time:");
     let (recv_median_ms, line) = distribution(&mut recv_err);
     eprintln!("  receive − first receive − recorded offset: {line}");

@@ -11,25 +11,11 @@ use std::process::Command;
 use bridge::replay::{self, ReplayOptions};
 use bridge::rerun_sink::{RerunLogger, RerunOptions, RerunTarget, ENTITY_PATHS};
 use msgs::catalogue::Catalogue;
-
-fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use testkit::repo_root;
 
 /// `./.venv/bin/rerun`, installing the pinned Python tools once if it is missing.
 fn rerun_cli() -> PathBuf {
-    let root = repo_root();
-    let cli = root.join(".venv/bin/rerun");
-    let works = |p: &Path| Command::new(p).arg("--version").output().is_ok_and(|o| o.status.success());
-    if !works(&cli) {
-        let out = Command::new("bash")
-            .arg(root.join("scripts/setup-python.sh"))
-            .current_dir(&root)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&out.stderr));
-        assert!(works(&cli), "{} does not run after scripts/setup-python.sh", cli.display());
-    }
+    let cli = testkit::venv_tool("rerun", &["--version"]);
     let version = Command::new(&cli).arg("--version").output().unwrap();
     let version = String::from_utf8_lossy(&version.stdout);
     assert!(version.contains("0.36.3"), "the rerun CLI is not the pinned 0.36.3: {version}");
@@ -68,8 +54,7 @@ pub const EXPECTED: &[&str] = &[
 
 #[test]
 fn reference_recordings_replay_into_verified_rrd_files() {
-    let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rerun-rrd");
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = testkit::temp_dir!("reference");
     for entry in std::fs::read_dir(repo_root().join("recordings/reference")).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_none_or(|e| e != "mcap") {

@@ -21,7 +21,8 @@ use std::time::{Duration, Instant};
 use bridge::bus::{BusConfig, Transport, TransportStats};
 use bridge::zenoh::{topic_key, ZenohTransport};
 use msgs::catalogue::{Camera, Catalogue, TopicKey};
-use zenoh_support::{in_private_netns, peer_config, repo_root, venv_python};
+use testkit::{netns, venv_python};
+use zenoh_support::{peer_config, ZENOH_IMPORTS};
 
 const QUEUE_DEPTH: usize = 64;
 const FRAME_BYTES: usize = 64 * 1024;
@@ -121,10 +122,10 @@ fn check(name: &str, phase: &Phase) {
 
 #[test]
 fn publish_never_blocks_and_memory_stays_bounded() {
-    in_private_netns(
+    netns::run(
         "publish_never_blocks_and_memory_stays_bounded",
         || {
-            venv_python();
+            venv_python(ZENOH_IMPORTS);
         },
         || {
             let catalogue = Catalogue::default();
@@ -143,8 +144,8 @@ fn publish_never_blocks_and_memory_stays_bounded() {
             // 2. A subscriber that never reads.
             let transport = ZenohTransport::open(&cfg, &config, &catalogue).unwrap();
             let image = catalogue.get(TopicKey::CameraImage(Camera::A)).unwrap();
-            let mut child = Command::new(venv_python())
-                .arg(repo_root().join("scripts/zenoh_interop.py"))
+            let mut child = Command::new(venv_python(ZENOH_IMPORTS))
+                .arg(testkit::oracle("zenoh_interop.py"))
                 .args(["--stalled-subscriber", "tcp/127.0.0.1:7451", &topic_key(0, image).unwrap()])
                 .stdout(Stdio::piped())
                 .spawn()

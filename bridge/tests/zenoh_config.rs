@@ -15,7 +15,8 @@ use msgs::builtin_interfaces::Time;
 use msgs::catalogue::{Catalogue, Piston, TopicKey};
 use msgs::rosgraph_msgs::Clock;
 use msgs::{decode_cdr, encode_cdr};
-use zenoh_support::{in_private_netns, peer_config, repo_root, write_config};
+use testkit::{netns, repo_root};
+use zenoh_support::{peer_config, write_config};
 
 fn bus() -> BusConfig {
     BusConfig {
@@ -44,7 +45,7 @@ fn setup_error(path: &Path) -> String {
 
 #[test]
 fn bad_config_files_give_clear_errors() {
-    in_private_netns(
+    netns::run(
         "bad_config_files_give_clear_errors",
         || {},
         || {
@@ -96,7 +97,7 @@ fn bad_config_files_give_clear_errors() {
 
 #[test]
 fn client_config_without_router_fails_clearly() {
-    in_private_netns(
+    netns::run(
         "client_config_without_router_fails_clearly",
         || {},
         || {
@@ -115,7 +116,7 @@ fn client_config_without_router_fails_clearly() {
 
 #[test]
 fn listener_hears_the_transport_through_the_client_config() {
-    in_private_netns(
+    netns::run(
         "listener_hears_the_transport_through_the_client_config",
         || {},
         || {
@@ -178,7 +179,7 @@ fn listener_hears_the_transport_through_the_client_config() {
 
 #[test]
 fn incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served() {
-    in_private_netns(
+    netns::run(
         "incoming_buffer_is_bounded_and_plain_zenoh_clients_are_served",
         || {},
         || {

@@ -1,5 +1,5 @@
 //! The Zenoh transport against an independent client: PyPI `eclipse-zenoh` with `rosbags`'
-//! CDR codec (scripts/zenoh_interop.py), inside a private loopback-only network namespace.
+//! CDR codec (scripts/oracles/zenoh_interop.py), inside a private loopback-only network namespace.
 //!
 //! Twin → Python: Imu, WrenchStamped, Image and Clock messages (encoded with msgs::encode_cdr)
 //! arrive on their rmw_zenoh keys and on `**`, decode with rosbags to the values sent, carry
@@ -32,7 +32,8 @@ use msgs::spacegrains_msgs::{DriveCommand, DriveState, SetDriveRequest, SetDrive
 use msgs::std_msgs::Header;
 use msgs::{decode_cdr, encode_cdr};
 use serde_json::json;
-use zenoh_support::{in_private_netns, repo_root, venv_python};
+use testkit::{netns, repo_root, venv_python};
+use zenoh_support::ZENOH_IMPORTS;
 
 const ACCEL_Z_M_S2: f64 = 3.25;
 const FORCE_Z_N: f64 = -0.125;
@@ -45,17 +46,17 @@ fn header(stamp_ns: i64, frame: &str) -> Header {
 
 #[test]
 fn python_zenoh_client_sees_the_twin_and_commands_it() {
-    in_private_netns(
+    netns::run(
         "python_zenoh_client_sees_the_twin_and_commands_it",
         || {
-            venv_python();
+            venv_python(ZENOH_IMPORTS);
         },
         interop_body,
     );
 }
 
 fn interop_body() {
-    let python = venv_python();
+    let python = venv_python(ZENOH_IMPORTS);
     let catalogue = Catalogue::default();
     let cfg = BusConfig {
         domain_id: 0,
@@ -174,7 +175,7 @@ fn interop_body() {
     std::fs::write(&spec_path, serde_json::to_vec_pretty(&spec).unwrap()).unwrap();
 
     let mut child = Command::new(python)
-        .arg(repo_root().join("scripts/zenoh_interop.py"))
+        .arg(testkit::oracle("zenoh_interop.py"))
         .arg(&spec_path)
         .stdout(Stdio::piped())
         .spawn()

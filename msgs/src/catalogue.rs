@@ -296,186 +296,22 @@ impl Catalogue {
         Ok(Self::with_normalized_namespace(normalize_namespace(namespace)?))
     }
 
+    /// Builds the catalogue for an already normalised namespace, group by group in ICD order.
     fn with_normalized_namespace(namespace: String) -> Self {
         let prefix = if namespace == "/" { String::new() } else { namespace.clone() };
-        let sensor = QosProfile::reliable(10);
         let mut entries = Vec::new();
-        let mut add = |key, name: String, ros_type, rate, qos, direction, description| {
-            entries.push(TopicSpec { key, name, ros_type, rate, qos, direction, description });
-        };
-        use Direction::{Published, Service, Subscribed};
-        use Rate::{OnEvent, Periodic};
-        add(
-            TopicKey::Clock,
-            "/clock".to_string(),
-            rosgraph_msgs::Clock::ROS_NAME,
-            Periodic { hz: 1000.0 },
-            QosProfile::reliable(1),
-            Published,
-            "simulated time, every 1 ms of sim time; the only /clock source",
-        );
-        add(
-            TopicKey::CellGrains,
-            format!("{prefix}/cell/grains"),
-            sensor_msgs::PointCloud2::ROS_NAME,
-            Periodic { hz: 100.0 },
-            QosProfile::reliable(5),
-            Published,
-            "every grain: float32 x, y, z (m, cell frame), radius (m), vz (m/s); frame cell",
-        );
+        entries.extend(global_entries(&prefix));
         for piston in Piston::ALL {
-            let base = format!("{prefix}/piston/{}", piston.as_str());
-            add(
-                TopicKey::PistonAccel(piston),
-                format!("{base}/accel"),
-                sensor_msgs::Imu::ROS_NAME,
-                Periodic { hz: 1000.0 },
-                sensor,
-                Published,
-                "shaft accelerometer, decimated; orientation_covariance[0] = -1",
-            );
-            add(
-                TopicKey::PistonAccelSamples(piston),
-                format!("{base}/accel/samples"),
-                spacegrains_msgs::SampleBatch::ROS_NAME,
-                Periodic { hz: 100.0 },
-                sensor,
-                Published,
-                "full-rate accelerometer samples (default 10 kHz), quantity acceleration_z",
-            );
-            add(
-                TopicKey::PistonState(piston),
-                format!("{base}/state"),
-                spacegrains_msgs::PistonState::ROS_NAME,
-                Periodic { hz: 1000.0 },
-                sensor,
-                Published,
-                "position, velocity, commanded acceleration, grain force, injected power",
-            );
+            entries.extend(piston_entries(&prefix, piston));
         }
         for wall in Wall::ALL {
-            let base = format!("{prefix}/wall/{}", wall.as_str());
-            add(
-                TopicKey::WallForce(wall),
-                format!("{base}/force"),
-                geometry_msgs::WrenchStamped::ROS_NAME,
-                Periodic { hz: 1000.0 },
-                sensor,
-                Published,
-                "wall force sensor, mean over the window; only walls with a sensor",
-            );
-            add(
-                TopicKey::WallForceSamples(wall),
-                format!("{base}/force/samples"),
-                spacegrains_msgs::SampleBatch::ROS_NAME,
-                Periodic { hz: 100.0 },
-                sensor,
-                Published,
-                "full-rate normal force samples (default 100 kHz), quantity normal_force",
-            );
-            add(
-                TopicKey::WallImpacts(wall),
-                format!("{base}/impacts"),
-                spacegrains_msgs::ImpactArray::ROS_NAME,
-                Periodic { hz: 100.0 },
-                sensor,
-                Published,
-                "grain impacts on the wall since the previous message",
-            );
+            entries.extend(wall_entries(&prefix, wall));
         }
         for camera in Camera::ALL {
-            let base = format!("{prefix}/camera/{}", camera.as_str());
-            add(
-                TopicKey::CameraImage(camera),
-                format!("{base}/image_raw"),
-                sensor_msgs::Image::ROS_NAME,
-                Periodic { hz: 100.0 },
-                QosProfile::reliable(5),
-                Published,
-                "mono8 frames; camera a looks along x, b along y",
-            );
-            add(
-                TopicKey::CameraInfo(camera),
-                format!("{base}/camera_info"),
-                sensor_msgs::CameraInfo::ROS_NAME,
-                Periodic { hz: 100.0 },
-                QosProfile::reliable(5),
-                Published,
-                "calibration, with each frame and the same stamp",
-            );
+            entries.extend(camera_entries(&prefix, camera));
         }
-        add(
-            TopicKey::Gravity,
-            format!("{prefix}/gravity"),
-            geometry_msgs::AccelStamped::ROS_NAME,
-            Periodic { hz: 1000.0 },
-            sensor,
-            Published,
-            "residual acceleration applied to the cell",
-        );
-        add(
-            TopicKey::DriveState,
-            format!("{prefix}/drive/state"),
-            spacegrains_msgs::DriveState::ROS_NAME,
-            Periodic { hz: 100.0 },
-            QosProfile::latched(),
-            Published,
-            "drive state of both pistons (latched)",
-        );
-        add(
-            TopicKey::DriveAck,
-            format!("{prefix}/drive/ack"),
-            spacegrains_msgs::CommandAck::ROS_NAME,
-            OnEvent,
-            QosProfile::reliable(ACK_HISTORY_DEPTH),
-            Published,
-            "one acknowledgement per drive command received",
-        );
-        add(
-            TopicKey::Science,
-            format!("{prefix}/science"),
-            spacegrains_msgs::ScienceTelemetry::ROS_NAME,
-            Periodic { hz: 10.0 },
-            sensor,
-            Published,
-            "KS statistics, regime, granular temperature, cluster, compartments, packing",
-        );
-        add(
-            TopicKey::ProtocolEvents,
-            format!("{prefix}/protocol/events"),
-            spacegrains_msgs::ProtocolEvent::ROS_NAME,
-            OnEvent,
-            QosProfile::reliable(100),
-            Published,
-            "protocol steps started/ended, checks passed/failed",
-        );
-        add(
-            TopicKey::Diagnostics,
-            "/diagnostics".to_string(),
-            diagnostic_msgs::DiagnosticArray::ROS_NAME,
-            Periodic { hz: 1.0 },
-            sensor,
-            Published,
-            "real-time factor, lag, dropped messages, engine health",
-        );
-        add(
-            TopicKey::DriveCommand,
-            format!("{prefix}/drive/command"),
-            spacegrains_msgs::DriveCommand::ROS_NAME,
-            OnEvent,
-            QosProfile::reliable(COMMAND_HISTORY_DEPTH),
-            Subscribed,
-            "drive commands; each answered on drive/ack",
-        );
-        add(
-            TopicKey::DriveSet,
-            format!("{prefix}/drive/set"),
-            spacegrains_msgs::SET_DRIVE_SERVICE,
-            OnEvent,
-            QosProfile::reliable(COMMAND_HISTORY_DEPTH),
-            Service,
-            "drive command as a service; the response is the acknowledgement",
-        );
+        entries.extend(telemetry_entries(&prefix));
+        entries.extend(command_entries(&prefix));
         Self { namespace, entries }
     }
 
@@ -503,4 +339,208 @@ impl Catalogue {
     pub fn by_direction(&self, direction: Direction) -> impl Iterator<Item = &TopicSpec> {
         self.entries.iter().filter(move |e| e.direction == direction)
     }
+}
+
+/// QoS of the sensor and telemetry streams: reliable, keep last 10.
+const SENSOR_QOS: QosProfile = QosProfile::reliable(10);
+
+/// `/clock` and the grain cloud, the first entries of the catalogue.
+fn global_entries(prefix: &str) -> [TopicSpec; 2] {
+    [
+        TopicSpec {
+            key: TopicKey::Clock,
+            name: "/clock".to_string(),
+            ros_type: rosgraph_msgs::Clock::ROS_NAME,
+            rate: Rate::Periodic { hz: 1000.0 },
+            qos: QosProfile::reliable(1),
+            direction: Direction::Published,
+            description: "simulated time, every 1 ms of sim time; the only /clock source",
+        },
+        TopicSpec {
+            key: TopicKey::CellGrains,
+            name: format!("{prefix}/cell/grains"),
+            ros_type: sensor_msgs::PointCloud2::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: QosProfile::reliable(5),
+            direction: Direction::Published,
+            description: "every grain: float32 x, y, z (m, cell frame), radius (m), vz (m/s); frame cell",
+        },
+    ]
+}
+
+/// The accelerometer and state topics of one piston.
+fn piston_entries(prefix: &str, piston: Piston) -> [TopicSpec; 3] {
+    let base = format!("{prefix}/piston/{}", piston.as_str());
+    [
+        TopicSpec {
+            key: TopicKey::PistonAccel(piston),
+            name: format!("{base}/accel"),
+            ros_type: sensor_msgs::Imu::ROS_NAME,
+            rate: Rate::Periodic { hz: 1000.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "shaft accelerometer, decimated; orientation_covariance[0] = -1",
+        },
+        TopicSpec {
+            key: TopicKey::PistonAccelSamples(piston),
+            name: format!("{base}/accel/samples"),
+            ros_type: spacegrains_msgs::SampleBatch::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "full-rate accelerometer samples (default 10 kHz), quantity acceleration_z",
+        },
+        TopicSpec {
+            key: TopicKey::PistonState(piston),
+            name: format!("{base}/state"),
+            ros_type: spacegrains_msgs::PistonState::ROS_NAME,
+            rate: Rate::Periodic { hz: 1000.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "position, velocity, commanded acceleration, grain force, injected power",
+        },
+    ]
+}
+
+/// The force and impact topics of one wall.
+fn wall_entries(prefix: &str, wall: Wall) -> [TopicSpec; 3] {
+    let base = format!("{prefix}/wall/{}", wall.as_str());
+    [
+        TopicSpec {
+            key: TopicKey::WallForce(wall),
+            name: format!("{base}/force"),
+            ros_type: geometry_msgs::WrenchStamped::ROS_NAME,
+            rate: Rate::Periodic { hz: 1000.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "wall force sensor, mean over the window; only walls with a sensor",
+        },
+        TopicSpec {
+            key: TopicKey::WallForceSamples(wall),
+            name: format!("{base}/force/samples"),
+            ros_type: spacegrains_msgs::SampleBatch::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "full-rate normal force samples (default 100 kHz), quantity normal_force",
+        },
+        TopicSpec {
+            key: TopicKey::WallImpacts(wall),
+            name: format!("{base}/impacts"),
+            ros_type: spacegrains_msgs::ImpactArray::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "grain impacts on the wall since the previous message",
+        },
+    ]
+}
+
+/// The image and calibration topics of one camera.
+fn camera_entries(prefix: &str, camera: Camera) -> [TopicSpec; 2] {
+    let base = format!("{prefix}/camera/{}", camera.as_str());
+    [
+        TopicSpec {
+            key: TopicKey::CameraImage(camera),
+            name: format!("{base}/image_raw"),
+            ros_type: sensor_msgs::Image::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: QosProfile::reliable(5),
+            direction: Direction::Published,
+            description: "mono8 frames; camera a looks along x, b along y",
+        },
+        TopicSpec {
+            key: TopicKey::CameraInfo(camera),
+            name: format!("{base}/camera_info"),
+            ros_type: sensor_msgs::CameraInfo::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: QosProfile::reliable(5),
+            direction: Direction::Published,
+            description: "calibration, with each frame and the same stamp",
+        },
+    ]
+}
+
+/// The instrument-wide telemetry: gravity, drive state and acks, science, events, diagnostics.
+fn telemetry_entries(prefix: &str) -> [TopicSpec; 6] {
+    [
+        TopicSpec {
+            key: TopicKey::Gravity,
+            name: format!("{prefix}/gravity"),
+            ros_type: geometry_msgs::AccelStamped::ROS_NAME,
+            rate: Rate::Periodic { hz: 1000.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "residual acceleration applied to the cell",
+        },
+        TopicSpec {
+            key: TopicKey::DriveState,
+            name: format!("{prefix}/drive/state"),
+            ros_type: spacegrains_msgs::DriveState::ROS_NAME,
+            rate: Rate::Periodic { hz: 100.0 },
+            qos: QosProfile::latched(),
+            direction: Direction::Published,
+            description: "drive state of both pistons (latched)",
+        },
+        TopicSpec {
+            key: TopicKey::DriveAck,
+            name: format!("{prefix}/drive/ack"),
+            ros_type: spacegrains_msgs::CommandAck::ROS_NAME,
+            rate: Rate::OnEvent,
+            qos: QosProfile::reliable(ACK_HISTORY_DEPTH),
+            direction: Direction::Published,
+            description: "one acknowledgement per drive command received",
+        },
+        TopicSpec {
+            key: TopicKey::Science,
+            name: format!("{prefix}/science"),
+            ros_type: spacegrains_msgs::ScienceTelemetry::ROS_NAME,
+            rate: Rate::Periodic { hz: 10.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "KS statistics, regime, granular temperature, cluster, compartments, packing",
+        },
+        TopicSpec {
+            key: TopicKey::ProtocolEvents,
+            name: format!("{prefix}/protocol/events"),
+            ros_type: spacegrains_msgs::ProtocolEvent::ROS_NAME,
+            rate: Rate::OnEvent,
+            qos: QosProfile::reliable(100),
+            direction: Direction::Published,
+            description: "protocol steps started/ended, checks passed/failed",
+        },
+        TopicSpec {
+            key: TopicKey::Diagnostics,
+            name: "/diagnostics".to_string(),
+            ros_type: diagnostic_msgs::DiagnosticArray::ROS_NAME,
+            rate: Rate::Periodic { hz: 1.0 },
+            qos: SENSOR_QOS,
+            direction: Direction::Published,
+            description: "real-time factor, lag, dropped messages, engine health",
+        },
+    ]
+}
+
+/// The twin's inputs: the drive command topic and the drive service.
+fn command_entries(prefix: &str) -> [TopicSpec; 2] {
+    [
+        TopicSpec {
+            key: TopicKey::DriveCommand,
+            name: format!("{prefix}/drive/command"),
+            ros_type: spacegrains_msgs::DriveCommand::ROS_NAME,
+            rate: Rate::OnEvent,
+            qos: QosProfile::reliable(COMMAND_HISTORY_DEPTH),
+            direction: Direction::Subscribed,
+            description: "drive commands; each answered on drive/ack",
+        },
+        TopicSpec {
+            key: TopicKey::DriveSet,
+            name: format!("{prefix}/drive/set"),
+            ros_type: spacegrains_msgs::SET_DRIVE_SERVICE,
+            rate: Rate::OnEvent,
+            qos: QosProfile::reliable(COMMAND_HISTORY_DEPTH),
+            direction: Direction::Service,
+            description: "drive command as a service; the response is the acknowledgement",
+        },
+    ]
 }

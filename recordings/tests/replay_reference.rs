@@ -10,6 +10,7 @@ use bridge::bus::{BusError, Incoming, ReplyToken, Transport, TransportStats};
 use bridge::replay::{self, BusSink, McapCopySink, ReplayOptions};
 use msgs::catalogue::{Catalogue, TopicSpec};
 use recordings::{reference_recording, PROTOCOLS};
+use testkit::recording::{count_per_topic, messages, metadata};
 
 /// Counts what is published per topic.
 struct Counting(Arc<Mutex<BTreeMap<String, u64>>>);
@@ -36,29 +37,18 @@ impl Transport for Counting {
     }
 }
 
-fn messages_of(bytes: &[u8]) -> Vec<(String, u32, u64, u64, Vec<u8>)> {
-    mcap::MessageStream::new(bytes)
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.channel.topic.clone(), m.sequence, m.log_time, m.publish_time, m.data.into_owned())
-        })
-        .collect()
-}
-
 #[test]
 fn every_reference_recording_replays() {
-    let tmp = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("reference-replay");
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = testkit::temp_dir!("reference-replay");
     let mut total_bytes = 0;
     for protocol in PROTOCOLS {
         let path = reference_recording(protocol);
         let bytes = replay::load(&path)
-            .unwrap_or_else(|e| panic!("{e} (regenerate with scripts/make-reference-recordings.sh)"));
+            .unwrap_or_else(|e| panic!("{e} (regenerate with scripts/ci/make-reference-recordings.sh)"));
         total_bytes += bytes.len();
-        let source = messages_of(&bytes);
-        let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished recording");
-        let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+        let source = messages(&bytes);
+        let meta = metadata(&bytes);
+        let meta = &meta[0];
         assert_eq!(meta.name, "spacegrains");
         assert_eq!(meta.metadata["protocol"], protocol.name, "{}", path.display());
         for key in ["cell_width_x_m", "cell_width_y_m", "cell_vessel_height_m", "cell_piston_gap_m"] {
@@ -67,7 +57,7 @@ fn every_reference_recording_replays() {
         for topic in
             ["/clock", "/spacegrains/cell/grains", "/spacegrains/piston/bottom/state", "/spacegrains/science"]
         {
-            assert!(source.iter().any(|m| m.0 == topic), "{}: no {topic}", protocol.name);
+            assert!(source.iter().any(|m| m.topic == topic), "{}: no {topic}", protocol.name);
         }
 
         // Into a new MCAP file: the same messages, byte for byte.
@@ -79,15 +69,11 @@ fn every_reference_recording_replays() {
         let report = replay::replay(&path, &bytes, &options, &mut [&mut copy, &mut bus]).unwrap();
         assert!(report.truncated.is_none(), "{}: {:?}", protocol.name, report.truncated);
         assert_eq!(report.messages as usize, source.len());
-        assert_eq!(messages_of(&std::fs::read(&out).unwrap()), source, "{}: copy differs", protocol.name);
+        assert_eq!(messages(&std::fs::read(&out).unwrap()), source, "{}: copy differs", protocol.name);
 
         // Onto the bus: every message of the twin's recording is a catalogue topic.
         assert!(bus.not_on_bus.is_empty(), "{}: {:?}", protocol.name, bus.not_on_bus);
-        let mut want: BTreeMap<String, u64> = BTreeMap::new();
-        for m in &source {
-            *want.entry(m.0.clone()).or_insert(0) += 1;
-        }
-        assert_eq!(*log.lock().unwrap(), want, "{}: published per topic", protocol.name);
+        assert_eq!(*log.lock().unwrap(), count_per_topic(&source), "{}: published per topic", protocol.name);
     }
     // "A few MiB in all."
     assert!(total_bytes < 8 << 20, "reference recordings take {total_bytes} bytes");

@@ -53,16 +53,21 @@ def functions(path):
         m = FN.match(line)
         if m and test_depth is None and not pending_test:
             # find the body: first '{' before a ';' at depth 0 of the signature
-            j, sig_depth, body_start = i, 0, None
-            while j < n:
-                code = code_only(lines[j])
-                k = code.find("{")
-                semi = code.find(";")
-                if k >= 0 and (semi < 0 or k < semi):
-                    body_start = j
-                    break
-                if semi >= 0:
-                    break
+            # The body's `{` comes before any `;` outside brackets (a `;` inside `[T; N]` in
+            # the signature is not the end of a declaration).
+            j, nest, body_start, ended = i, 0, None, False
+            while j < n and body_start is None and not ended:
+                for ch in code_only(lines[j]):
+                    if ch in "([":
+                        nest += 1
+                    elif ch in ")]":
+                        nest -= 1
+                    elif ch == "{" and nest == 0:
+                        body_start = j
+                        break
+                    elif ch == ";" and nest == 0:
+                        ended = True
+                        break
                 j += 1
             if body_start is not None:
                 d, end = 0, None

@@ -20,7 +20,7 @@ use msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use msgs::spacegrains_msgs::{DriveCommand as WireCommand, SetDriveRequest, SetDriveResponse};
 
 use crate::instrument::drive::{CommandAck, DriveCommand, PistonSel};
-use crate::instrument::twin::{Instrument, Output, OutputSink};
+use crate::instrument::{Instrument, Output, OutputSink};
 use crate::record::{encode, ros_time, McapSink, ProtocolEventOut};
 
 /// Simulated time between two polls of the bus (s): commands take effect on these boundaries.
@@ -407,7 +407,7 @@ pub(crate) mod tests {
     use msgs::spacegrains_msgs::CommandAck as WireAck;
 
     use super::*;
-    use crate::instrument::twin::InstrumentConfig;
+    use crate::instrument::InstrumentConfig;
     use granular::{CellPreset, GrainInit, SoftSphereEngine};
 
     /// What an in-memory transport saw.

@@ -309,8 +309,8 @@ fn open_outputs(plan: &RunPlan, args: &RunCli) -> Result<(Fanout, PathBuf)> {
     let catalogue = Catalogue::new(&args.bus.namespace).context("--namespace")?;
     let options = bridge::RecorderOptions {
         chunk_size_bytes: u64::from(plan.protocol.recording().chunk_size_kib.max(1)) * 1024,
-        // zstd's fastest level: the camera frames dominate the bytes and level 3 cost about a
-        // quarter of the run's CPU time (docs/decisions/0005-event-driven-engine.md).
+        // zstd's fastest level: the camera frames dominate the bytes, and the default level
+        // costs a large share of a run's CPU (measured in docs/decisions/0005-event-driven-engine.md).
         zstd_level: sim_node::record::ZSTD_LEVEL,
         ..bridge::RecorderOptions::default()
     };

@@ -20,9 +20,11 @@ use msgs::std_msgs::Header;
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::instrument::camera::CameraView;
-use crate::instrument::twin::{Output, OutputSink, Piston, SampleSource};
-use granular::WallId;
+use crate::instrument::camera::{CameraIntrinsics, CameraView, Frame};
+use crate::instrument::drive::CommandAck as DriveAck;
+use crate::instrument::science::ScienceSample;
+use crate::instrument::{Output, OutputSink, Piston, PistonDriveState, SampleSource};
+use granular::{ImpactEvent, WallId};
 
 /// Simulated time (s) → ROS time.
 pub fn ros_time(t_s: f64) -> Time {
@@ -75,195 +77,280 @@ pub struct ProtocolEventOut {
 /// Fields of `cell/grains` (PointCloud2, float32 each, in this order).
 pub const GRAIN_FIELDS: [&str; 5] = ["x", "y", "z", "radius", "vz"];
 
+/// One encoded message: (topic key, log time (s), CDR bytes).
+type Encoded = (TopicKey, f64, Vec<u8>);
+
 /// Encodes each instrument output as (topic key, log time, CDR bytes).
 pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
-    use msgs::encode_cdr as cdr;
-    let mut v = Vec::new();
-    match out {
-        Output::Clock { t_s } => v.push((TopicKey::Clock, *t_s, cdr(&Clock { clock: ros_time(*t_s) })?)),
-        Output::Grains { t_s, points } => {
-            let cloud = PointCloud2::from_f32_points(
-                header(*t_s, "cell"),
-                &GRAIN_FIELDS,
-                points.iter().map(|p| p.to_vec()),
-            );
-            v.push((TopicKey::CellGrains, *t_s, cdr(&cloud)?));
-        }
-        Output::Accel { piston: p, t_s, a_mps2 } => {
-            let mut imu = Imu {
-                header: header(*t_s, &format!("piston_{}", p.name())),
-                orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
-                linear_acceleration: MVec { x: 0.0, y: 0.0, z: *a_mps2 },
-                ..Default::default()
-            };
-            imu.orientation_covariance[0] = -1.0;
-            imu.angular_velocity_covariance[0] = -1.0;
-            v.push((TopicKey::PistonAccel(piston(*p)), *t_s, cdr(&imu)?));
-        }
+    Ok(match out {
+        Output::Clock { t_s } => vec![encode_clock(*t_s)?],
+        Output::Grains { t_s, points } => vec![encode_grains(*t_s, points)?],
+        Output::Accel { piston: p, t_s, a_mps2 } => vec![encode_accel(*p, *t_s, *a_mps2)?],
         Output::Samples { source, t_s, first_t_s, rate_hz, samples } => {
-            let (key, frame, quantity, unit) = match source {
-                SampleSource::Accelerometer(p) => (
-                    TopicKey::PistonAccelSamples(piston(*p)),
-                    format!("piston_{}", p.name()),
-                    "acceleration_z",
-                    "m/s^2",
-                ),
-                SampleSource::Force(w) => match wall(*w) {
-                    Some(mw) => {
-                        (TopicKey::WallForceSamples(mw), format!("wall_{}", mw.as_str()), "normal_force", "N")
-                    }
-                    None => return Ok(v),
-                },
-            };
-            let msg = SampleBatch {
-                header: header(*t_s, &frame),
-                sample_rate_hz: *rate_hz,
-                first_sample_time: ros_time(*first_t_s),
-                quantity: quantity.into(),
-                unit: unit.into(),
-                samples: samples.clone(),
-            };
-            v.push((key, *t_s, cdr(&msg)?));
+            encode_samples(*source, *t_s, *first_t_s, *rate_hz, samples)?.into_iter().collect()
         }
         Output::PistonState { piston: p, t_s, z_m, v_mps, a_cmd_mps2, grain_force_n, injected_power_w } => {
-            let msg = PistonState {
-                header: header(*t_s, "cell"),
-                position_m: *z_m,
-                velocity_m_s: *v_mps,
-                commanded_acceleration_m_s2: *a_cmd_mps2,
-                grain_force_n: *grain_force_n,
-                injected_power_w: *injected_power_w,
-            };
-            v.push((TopicKey::PistonState(piston(*p)), *t_s, cdr(&msg)?));
+            vec![encode_piston_state(*p, *t_s, *z_m, *v_mps, *a_cmd_mps2, *grain_force_n, *injected_power_w)?]
         }
         Output::WallForce { wall: w, t_s, force_n } => {
-            if let Some(mw) = wall(*w) {
-                let msg = WrenchStamped {
-                    header: header(*t_s, "cell"),
-                    wrench: Wrench { force: mvec(force_n), torque: MVec::default() },
-                };
-                v.push((TopicKey::WallForce(mw), *t_s, cdr(&msg)?));
-            }
+            encode_wall_force(*w, *t_s, force_n)?.into_iter().collect()
         }
-        Output::Impacts { wall: w, t_s, impacts } => {
-            if let Some(mw) = wall(*w) {
-                let msg = ImpactArray {
-                    header: header(*t_s, "cell"),
-                    impacts: impacts
-                        .iter()
-                        .map(|e| Impact {
-                            time: ros_time(e.t_start_s),
-                            wall: mw.impact_code(),
-                            grain_id: e.grain,
-                            point: Point { x: e.point_m.x, y: e.point_m.y, z: e.point_m.z },
-                            impulse_n_s: e.impulse_normal_ns,
-                            peak_force_n: e.peak_force_n,
-                            normal_speed_m_s: e.normal_speed_mps,
-                        })
-                        .collect(),
-                };
-                v.push((TopicKey::WallImpacts(mw), *t_s, cdr(&msg)?));
-            }
-        }
+        Output::Impacts { wall: w, t_s, impacts } => encode_impacts(*w, *t_s, impacts)?.into_iter().collect(),
         Output::CameraFrame { view, t_s, frame, intrinsics } => {
-            let cam = match view {
-                CameraView::A => Camera::A,
-                CameraView::B => Camera::B,
-            };
-            let frame_id = format!("camera_{}", cam.as_str());
-            let img = Image {
-                header: header(*t_s, &frame_id),
-                height: frame.height,
-                width: frame.width,
-                encoding: "mono8".into(),
-                is_bigendian: 0,
-                step: frame.width,
-                data: frame.data.clone(),
-            };
-            let info = CameraInfo {
-                header: header(*t_s, &frame_id),
-                height: intrinsics.height,
-                width: intrinsics.width,
-                distortion_model: intrinsics.distortion_model.into(),
-                d: intrinsics.d.to_vec(),
-                k: intrinsics.k,
-                r: intrinsics.r,
-                p: intrinsics.p,
-                ..Default::default()
-            };
-            v.push((TopicKey::CameraImage(cam), *t_s, cdr(&img)?));
-            v.push((TopicKey::CameraInfo(cam), *t_s, cdr(&info)?));
+            encode_camera_frame(*view, *t_s, frame, intrinsics)?
         }
-        Output::Gravity { t_s, accel_mps2 } => {
-            let msg = AccelStamped {
-                header: header(*t_s, "cell"),
-                accel: Accel { linear: mvec(accel_mps2), angular: MVec::default() },
-            };
-            v.push((TopicKey::Gravity, *t_s, cdr(&msg)?));
-        }
+        Output::Gravity { t_s, accel_mps2 } => vec![encode_gravity(*t_s, accel_mps2)?],
         Output::DriveState { t_s, frequency_hz, target_frequency_hz, bottom, top, last_command_id } => {
-            let msg = DriveState {
-                header: header(*t_s, "cell"),
-                frequency_hz: *frequency_hz,
-                target_frequency_hz: *target_frequency_hz,
-                bottom_amplitude_m: bottom.amplitude_m,
-                bottom_target_amplitude_m: bottom.target_amplitude_m,
-                bottom_phase_rad: bottom.phase_rad,
-                bottom_ramp_progress: bottom.ramp_progress,
-                top_amplitude_m: top.amplitude_m,
-                top_target_amplitude_m: top.target_amplitude_m,
-                top_phase_rad: top.phase_rad,
-                top_ramp_progress: top.ramp_progress,
-                last_command_id: *last_command_id,
-            };
-            v.push((TopicKey::DriveState, *t_s, cdr(&msg)?));
+            vec![encode_drive_state(
+                *t_s,
+                *frequency_hz,
+                *target_frequency_hz,
+                bottom,
+                top,
+                *last_command_id,
+            )?]
         }
-        Output::Ack(a) => {
-            let msg = CommandAck {
-                id: a.id,
-                accepted: a.accepted,
-                reason: a.reason.clone(),
-                effective_time: ros_time(a.effective_t_s),
-            };
-            v.push((TopicKey::DriveAck, a.effective_t_s, cdr(&msg)?));
-        }
-        Output::Science(s) => {
-            let regime = s.regime.map_or(ScienceTelemetry::REGIME_UNKNOWN, |r| r.code());
-            let msg = ScienceTelemetry {
-                header: header(s.t_s, "cell"),
-                ks_statistic_z: s.ks_z,
-                ks_statistic_xy: s.ks_xy,
-                ks_threshold: s.ks_threshold,
-                regime,
-                regime_name: ScienceTelemetry::regime_name_of(regime).into(),
-                granular_temperature_j: s.granular_temperature_j,
-                cluster_z_m: s.cluster_z_m,
-                cluster_thickness_m: s.cluster_thickness_m,
-                compartment_counts: s.compartments.map(|c| c.to_vec()).unwrap_or_default(),
-                packing_fraction: s.packing_fraction,
-            };
-            v.push((TopicKey::Science, s.t_s, cdr(&msg)?));
-        }
+        Output::Ack(a) => vec![encode_ack(a)?],
+        Output::Science(s) => vec![encode_science(s)?],
         Output::Diagnostics { t_s, steps, max_speed_mps, impacts_dropped } => {
-            let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
-            let msg = DiagnosticArray {
-                header: header(*t_s, ""),
-                status: vec![DiagnosticStatus {
-                    level: if *impacts_dropped > 0 { 1 } else { 0 },
-                    name: "spacegrains: engine".into(),
-                    message: if *impacts_dropped > 0 { "impact events dropped".into() } else { "OK".into() },
-                    hardware_id: "sim_node".into(),
-                    values: vec![
-                        kv("steps", steps.to_string()),
-                        kv("max_speed_m_s", format!("{max_speed_mps:.6}")),
-                        kv("impacts_dropped", impacts_dropped.to_string()),
-                    ],
-                }],
-            };
-            v.push((TopicKey::Diagnostics, *t_s, cdr(&msg)?));
+            vec![encode_diagnostics(*t_s, *steps, *max_speed_mps, *impacts_dropped)?]
         }
-    }
-    Ok(v)
+    })
+}
+
+/// Encodes `msg` as CDR for topic `key` at log time `t_s`.
+fn message<M: Serialize>(key: TopicKey, t_s: f64, msg: &M) -> Result<Encoded> {
+    Ok((key, t_s, msgs::encode_cdr(msg)?))
+}
+
+/// `/clock` (rosgraph_msgs/Clock) at simulated time `t_s`.
+fn encode_clock(t_s: f64) -> Result<Encoded> {
+    message(TopicKey::Clock, t_s, &Clock { clock: ros_time(t_s) })
+}
+
+/// `cell/grains` (PointCloud2 with the [`GRAIN_FIELDS`]).
+fn encode_grains(t_s: f64, points: &[[f32; 5]]) -> Result<Encoded> {
+    let cloud =
+        PointCloud2::from_f32_points(header(t_s, "cell"), &GRAIN_FIELDS, points.iter().map(|p| p.to_vec()));
+    message(TopicKey::CellGrains, t_s, &cloud)
+}
+
+/// A piston's decimated accelerometer reading (sensor_msgs/Imu, z only, no orientation).
+fn encode_accel(p: Piston, t_s: f64, a_mps2: f64) -> Result<Encoded> {
+    let mut imu = Imu {
+        header: header(t_s, &format!("piston_{}", p.name())),
+        orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+        linear_acceleration: MVec { x: 0.0, y: 0.0, z: a_mps2 },
+        ..Default::default()
+    };
+    imu.orientation_covariance[0] = -1.0;
+    imu.angular_velocity_covariance[0] = -1.0;
+    message(TopicKey::PistonAccel(piston(p)), t_s, &imu)
+}
+
+/// A batch of full-rate samples (SampleBatch); `None` for a wall without a sensor topic.
+fn encode_samples(
+    source: SampleSource,
+    t_s: f64,
+    first_t_s: f64,
+    rate_hz: f64,
+    samples: &[f64],
+) -> Result<Option<Encoded>> {
+    let (key, frame, quantity, unit) = match source {
+        SampleSource::Accelerometer(p) => (
+            TopicKey::PistonAccelSamples(piston(p)),
+            format!("piston_{}", p.name()),
+            "acceleration_z",
+            "m/s^2",
+        ),
+        SampleSource::Force(w) => match wall(w) {
+            Some(mw) => {
+                (TopicKey::WallForceSamples(mw), format!("wall_{}", mw.as_str()), "normal_force", "N")
+            }
+            None => return Ok(None),
+        },
+    };
+    let msg = SampleBatch {
+        header: header(t_s, &frame),
+        sample_rate_hz: rate_hz,
+        first_sample_time: ros_time(first_t_s),
+        quantity: quantity.into(),
+        unit: unit.into(),
+        samples: samples.to_vec(),
+    };
+    message(key, t_s, &msg).map(Some)
+}
+
+/// A piston's kinematics and the grains' action on it (PistonState).
+fn encode_piston_state(
+    p: Piston,
+    t_s: f64,
+    z_m: f64,
+    v_mps: f64,
+    a_cmd_mps2: f64,
+    grain_force_n: f64,
+    injected_power_w: f64,
+) -> Result<Encoded> {
+    let msg = PistonState {
+        header: header(t_s, "cell"),
+        position_m: z_m,
+        velocity_m_s: v_mps,
+        commanded_acceleration_m_s2: a_cmd_mps2,
+        grain_force_n,
+        injected_power_w,
+    };
+    message(TopicKey::PistonState(piston(p)), t_s, &msg)
+}
+
+/// A wall's mean force (WrenchStamped); `None` for a wall without a sensor topic.
+fn encode_wall_force(w: WallId, t_s: f64, force_n: &Vector3<f64>) -> Result<Option<Encoded>> {
+    let Some(mw) = wall(w) else { return Ok(None) };
+    let msg = WrenchStamped {
+        header: header(t_s, "cell"),
+        wrench: Wrench { force: mvec(force_n), torque: MVec::default() },
+    };
+    message(TopicKey::WallForce(mw), t_s, &msg).map(Some)
+}
+
+/// A wall's completed impacts (ImpactArray); `None` for a wall without a sensor topic.
+fn encode_impacts(w: WallId, t_s: f64, impacts: &[ImpactEvent]) -> Result<Option<Encoded>> {
+    let Some(mw) = wall(w) else { return Ok(None) };
+    let msg = ImpactArray {
+        header: header(t_s, "cell"),
+        impacts: impacts
+            .iter()
+            .map(|e| Impact {
+                time: ros_time(e.t_start_s),
+                wall: mw.impact_code(),
+                grain_id: e.grain,
+                point: Point { x: e.point_m.x, y: e.point_m.y, z: e.point_m.z },
+                impulse_n_s: e.impulse_normal_n_s,
+                peak_force_n: e.peak_force_n,
+                normal_speed_m_s: e.normal_speed_mps,
+            })
+            .collect(),
+    };
+    message(TopicKey::WallImpacts(mw), t_s, &msg).map(Some)
+}
+
+/// A camera frame: its Image, then its CameraInfo.
+fn encode_camera_frame(
+    view: CameraView,
+    t_s: f64,
+    frame: &Frame,
+    intrinsics: &CameraIntrinsics,
+) -> Result<Vec<Encoded>> {
+    let cam = match view {
+        CameraView::A => Camera::A,
+        CameraView::B => Camera::B,
+    };
+    let frame_id = format!("camera_{}", cam.as_str());
+    let img = Image {
+        header: header(t_s, &frame_id),
+        height: frame.height,
+        width: frame.width,
+        encoding: "mono8".into(),
+        is_bigendian: 0,
+        step: frame.width,
+        data: frame.data.clone(),
+    };
+    let info = CameraInfo {
+        header: header(t_s, &frame_id),
+        height: intrinsics.height,
+        width: intrinsics.width,
+        distortion_model: intrinsics.distortion_model.into(),
+        d: intrinsics.d.to_vec(),
+        k: intrinsics.k,
+        r: intrinsics.r,
+        p: intrinsics.p,
+        ..Default::default()
+    };
+    Ok(vec![message(TopicKey::CameraImage(cam), t_s, &img)?, message(TopicKey::CameraInfo(cam), t_s, &info)?])
+}
+
+/// The residual acceleration of the cell (AccelStamped).
+fn encode_gravity(t_s: f64, accel_mps2: &Vector3<f64>) -> Result<Encoded> {
+    let msg = AccelStamped {
+        header: header(t_s, "cell"),
+        accel: Accel { linear: mvec(accel_mps2), angular: MVec::default() },
+    };
+    message(TopicKey::Gravity, t_s, &msg)
+}
+
+/// The drive's state (DriveState): common frequency and both pistons.
+fn encode_drive_state(
+    t_s: f64,
+    frequency_hz: f64,
+    target_frequency_hz: f64,
+    bottom: &PistonDriveState,
+    top: &PistonDriveState,
+    last_command_id: u32,
+) -> Result<Encoded> {
+    let msg = DriveState {
+        header: header(t_s, "cell"),
+        frequency_hz,
+        target_frequency_hz,
+        bottom_amplitude_m: bottom.amplitude_m,
+        bottom_target_amplitude_m: bottom.target_amplitude_m,
+        bottom_phase_rad: bottom.phase_rad,
+        bottom_ramp_progress: bottom.ramp_progress,
+        top_amplitude_m: top.amplitude_m,
+        top_target_amplitude_m: top.target_amplitude_m,
+        top_phase_rad: top.phase_rad,
+        top_ramp_progress: top.ramp_progress,
+        last_command_id,
+    };
+    message(TopicKey::DriveState, t_s, &msg)
+}
+
+/// A command's acknowledgement (CommandAck), logged at its effective time.
+fn encode_ack(a: &DriveAck) -> Result<Encoded> {
+    let msg = CommandAck {
+        id: a.id,
+        accepted: a.accepted,
+        reason: a.reason.clone(),
+        effective_time: ros_time(a.effective_t_s),
+    };
+    message(TopicKey::DriveAck, a.effective_t_s, &msg)
+}
+
+/// Science telemetry (ScienceTelemetry): KS statistics, regime, cluster, compartments.
+fn encode_science(s: &ScienceSample) -> Result<Encoded> {
+    let regime = s.regime.map_or(ScienceTelemetry::REGIME_UNKNOWN, |r| r.code());
+    let msg = ScienceTelemetry {
+        header: header(s.t_s, "cell"),
+        ks_statistic_z: s.ks_z,
+        ks_statistic_xy: s.ks_xy,
+        ks_threshold: s.ks_threshold,
+        regime,
+        regime_name: ScienceTelemetry::regime_name_of(regime).into(),
+        granular_temperature_j: s.granular_temperature_j,
+        cluster_z_m: s.cluster_z_m,
+        cluster_thickness_m: s.cluster_thickness_m,
+        compartment_counts: s.compartments.map(|c| c.to_vec()).unwrap_or_default(),
+        packing_fraction: s.packing_fraction,
+    };
+    message(TopicKey::Science, s.t_s, &msg)
+}
+
+/// Engine health (DiagnosticArray with one status; a warning when impacts were dropped).
+fn encode_diagnostics(t_s: f64, steps: u64, max_speed_mps: f64, impacts_dropped: u64) -> Result<Encoded> {
+    let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
+    let msg = DiagnosticArray {
+        header: header(t_s, ""),
+        status: vec![DiagnosticStatus {
+            level: if impacts_dropped > 0 { 1 } else { 0 },
+            name: "spacegrains: engine".into(),
+            message: if impacts_dropped > 0 { "impact events dropped".into() } else { "OK".into() },
+            hardware_id: "sim_node".into(),
+            values: vec![
+                kv("steps", steps.to_string()),
+                kv("max_speed_m_s", format!("{max_speed_mps:.6}")),
+                kv("impacts_dropped", impacts_dropped.to_string()),
+            ],
+        }],
+    };
+    message(TopicKey::Diagnostics, t_s, &msg)
 }
 
 /// Encodes a protocol event as `spacegrains_msgs/msg/ProtocolEvent` CDR.
@@ -321,8 +408,8 @@ impl std::fmt::Debug for McapSink {
 }
 
 /// zstd level of the twin's recordings: 1, zstd's fastest. The camera frames are most of the
-/// bytes, and level 3 (the recorder's default) took about a quarter of the CPU time of a run
-/// with cameras; level 1 writes ≈ 12 % larger files (docs/decisions/0005-event-driven-engine.md).
+/// bytes, and the recorder's default level costs a large share of a run's CPU for slightly
+/// smaller files (measured in docs/decisions/0005-event-driven-engine.md).
 pub const ZSTD_LEVEL: u32 = 1;
 
 impl McapSink {

@@ -1,8 +1,8 @@
 //! The twin on ROS 2 over DDS, checked against an implementation nobody here wrote (Eclipse
-//! Cyclone DDS, PyPI `cyclonedds`, driven by `scripts/dds_interop.py`) and against its own
+//! Cyclone DDS, PyPI `cyclonedds`, driven by `scripts/oracles/dds_interop.py`) and against its own
 //! recording (`bridge record` over DDS).
 //!
-//! Network safety: every test re-executes itself through `scripts/netns.sh`, i.e. inside a
+//! Network safety: every test re-executes itself through `scripts/ci/netns.sh`, i.e. inside a
 //! private network namespace with only the loopback interface; nothing opens DDS in the host
 //! namespace (docs/network-safety.md). Each test gets its own namespace, so tests run in
 //! parallel without hearing each other.
@@ -18,10 +18,17 @@ use std::time::Duration;
 
 mod bus_support;
 use bus_support::*;
+use testkit::recording::message_counts;
+use testkit::{netns, venv_python};
 
 /// What the independent client needs from the venv.
 const PY_IMPORTS: &str = "cyclonedds.domain";
-const SUITE: &str = "dds_interop";
+
+/// Outside the namespace, before the test re-runs inside: the venv with the client's imports
+/// (setting it up may download the pinned packages).
+fn prepare() {
+    venv_python(PY_IMPORTS);
+}
 
 /// Cyclone DDS receives the twin's accelerometer, force, camera and clock topics and decodes
 /// them with its own IDL types; a drive command is acknowledged and drive/state follows; bad
@@ -32,12 +39,12 @@ const SUITE: &str = "dds_interop";
 /// the same protocol run without a bus.
 #[test]
 fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
-    if !in_netns("cyclonedds_peer_reads_telemetry_and_commands_the_drive", PY_IMPORTS) {
+    if !netns::enter("cyclonedds_peer_reads_telemetry_and_commands_the_drive", prepare) {
         return;
     }
     let python = venv_python(PY_IMPORTS);
     let proto = protocol("dds-interop.toml");
-    let out_bus = temp_dir(SUITE, "bus");
+    let out_bus = testkit::temp_dir!("bus");
     let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "max"])
         .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
         .env("ROS_DOMAIN_ID", "7")
@@ -46,7 +53,7 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
         .spawn()
         .unwrap();
     let py = Command::new(&python)
-        .arg(repo_root().join("scripts/dds_interop.py"))
+        .arg(testkit::oracle("dds_interop.py"))
         .args(["--domain", "7", "--timeout-s", "90", "--flood-s", "2", "--flood-rate", "10000"])
         .args(["--latency-commands", "20"])
         .output()
@@ -70,16 +77,16 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
     assert_eq!(rep["pacing"]["commands_received"], 20_028);
     assert_eq!(rep["pacing"]["commands_rejected"], 2000 + 5 + 1);
 
-    let bus_counts = mcap_counts(&out_bus.join("dds-interop.mcap"));
+    let bus_counts = message_counts(out_bus.join("dds-interop.mcap"));
     // Every command recorded on drive/command except the malformed one (it has no valid
     // payload to record), and one ack per command.
     assert_eq!(bus_counts["/spacegrains/drive/command"], 20_027);
 
     // The same protocol without a bus: the same telemetry, message for message.
-    let out_ref = temp_dir(SUITE, "ref");
+    let out_ref = testkit::temp_dir!("ref");
     let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
-    let ref_counts = mcap_counts(&out_ref.join("dds-interop.mcap"));
+    let ref_counts = message_counts(out_ref.join("dds-interop.mcap"));
     // One ack per bus command, besides those of the protocol's own commands.
     assert_eq!(bus_counts["/spacegrains/drive/ack"], 20_028 + ref_counts["/spacegrains/drive/ack"]);
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
@@ -95,7 +102,7 @@ fn cyclonedds_peer_reads_telemetry_and_commands_the_drive() {
 /// `cargo test -p sim_node --test dds_interop -- --nocapture full_flood`).
 #[test]
 fn cyclonedds_full_flood_10_s_at_10000_per_s() {
-    if !in_netns("cyclonedds_full_flood_10_s_at_10000_per_s", PY_IMPORTS) {
+    if !netns::enter("cyclonedds_full_flood_10_s_at_10000_per_s", prepare) {
         return;
     }
     const FLOOD_S: u64 = 10;
@@ -103,7 +110,7 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     let n = FLOOD_S * RATE_HZ;
     let python = venv_python(PY_IMPORTS);
     let proto = protocol("bus-flood.toml");
-    let out_bus = temp_dir(SUITE, "flood-bus");
+    let out_bus = testkit::temp_dir!("flood-bus");
     let mut sim = sim_node(&proto, &out_bus, &["--ros2", "--pace", "realtime"])
         .env("SPACEGRAINS_DDS_SERVICE_MAPPING", "cyclone")
         .env("ROS_DOMAIN_ID", "8")
@@ -112,7 +119,7 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
         .spawn()
         .unwrap();
     let py = Command::new(&python)
-        .arg(repo_root().join("scripts/dds_interop.py"))
+        .arg(testkit::oracle("dds_interop.py"))
         .args(["--domain", "8", "--timeout-s", "120"])
         .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &RATE_HZ.to_string()])
         .output()
@@ -120,17 +127,17 @@ fn cyclonedds_full_flood_10_s_at_10000_per_s() {
     let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
     let peer_zero =
         ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated", "write_errors"];
-    check_full_flood(&py, sim_status, SUITE, &proto, &out_bus, "dds", n, FLOOD_S as f64, &peer_zero);
+    check_full_flood(&py, sim_status, &proto, &out_bus, "dds", n, FLOOD_S as f64, &peer_zero);
 }
 
 /// `bridge record` of a twin on the bus has the twin's topics and message counts: every
 /// topic, including the commands it heard and their acknowledgements.
 #[test]
 fn bridge_record_hears_what_the_twin_records() {
-    if !in_netns("bridge_record_hears_what_the_twin_records", PY_IMPORTS) {
+    if !netns::enter("bridge_record_hears_what_the_twin_records", prepare) {
         return;
     }
-    let out = temp_dir(SUITE, "record");
+    let out = testkit::temp_dir!("record");
     let heard = out.join("heard.mcap");
     let catalogue = msgs::catalogue::Catalogue::default();
     let cfg = bridge::BusConfig::from_env("recorder_under_test", "/spacegrains").unwrap();
@@ -157,8 +164,8 @@ fn bridge_record_hears_what_the_twin_records() {
     assert!(sim_status.success(), "{sim_status:?}");
     let rec = rec.unwrap();
     assert_eq!(rec.discarded["dds"], 0);
-    let twin = mcap_counts(&out.join("e2e-all-streams.mcap"));
-    let got = mcap_counts(&heard);
+    let twin = message_counts(out.join("e2e-all-streams.mcap"));
+    let got = message_counts(&heard);
     assert_eq!(rec.counts, got);
     // RELIABLE everywhere, nothing dropped by the twin (checked below), a second of discovery
     // before the first step: the recording over the bus is the twin's own, topic by topic.

@@ -1,6 +1,6 @@
 //! End-to-end tests of the `sim_node run` command (issue 3 acceptance): the binary is run as a
 //! user runs it, and its exit code, messages, JSON report and MCAP recording are checked, the
-//! recording with the independent Python readers (`scripts/check_mcap.py`) and with the `mcap`
+//! recording with the independent Python readers (`scripts/oracles/check_mcap.py`) and with the `mcap`
 //! crate's streaming reader.
 //!
 //! Every run but one uses a tiny protocol of `tests/protocols/` (300 grains, a fraction of a
@@ -15,12 +15,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use mcap::read::{ChunkReader, LinearReader, MessageStream, Options as ReadOptions};
 use mcap::records::Record;
+use testkit::{repo_root, temp_dir, venv_python};
 
 const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
 const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -30,44 +29,10 @@ const OP_CHUNK: u8 = 0x06;
 // Helpers
 // ---------------------------------------------------------------------------------------------
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
 fn test_protocol(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols").join(name);
     assert!(p.is_file(), "missing test protocol {}", p.display());
     p
-}
-
-/// A fresh folder under cargo's per-target temp dir; removed at the end unless the test failed.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("e2e_run").join(format!(
-            "{tag}-{}-{}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::SeqCst)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("(test files kept in {})", self.0.display());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
 }
 
 /// A child process killed (SIGKILL) if the test gives up on it.
@@ -465,53 +430,16 @@ fn check_truncated(bytes: &[u8], min_chunks: usize) -> (Vec<String>, LinearRead)
 
 // --- Python readers ---------------------------------------------------------------------------
 
-/// `./.venv/bin/python` with the PyPI `mcap` and `mcap-ros2-support` readers; runs
-/// `scripts/setup-python.sh` once if they are not importable. Panics if Python is unavailable.
-fn venv_python() -> PathBuf {
-    static PY: OnceLock<Mutex<Option<PathBuf>>> = OnceLock::new();
-    let lock = PY.get_or_init(|| Mutex::new(None));
-    let mut guard = lock.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(p) = guard.as_ref() {
-        return p.clone();
-    }
-    let root = repo_root();
-    let python = root.join(".venv/bin/python");
-    let importable = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import mcap.reader, mcap_ros2.decoder"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !importable(&python) {
-        let out = Command::new("bash").arg(root.join("scripts/setup-python.sh")).current_dir(&root).output();
-        match out {
-            Ok(o) if o.status.success() => {}
-            Ok(o) => panic!(
-                "scripts/setup-python.sh failed ({:?}):\n{}{}",
-                o.status,
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            ),
-            Err(e) => panic!("cannot run scripts/setup-python.sh: {e}"),
-        }
-        assert!(
-            importable(&python),
-            "{} cannot import mcap and mcap_ros2 even after scripts/setup-python.sh",
-            python.display()
-        );
-    }
-    *guard = Some(python.clone());
-    python
-}
+/// What the Python readers need from the venv: PyPI `mcap` and `mcap-ros2-support`.
+const PY_IMPORTS: &str = "mcap.reader, mcap_ros2.decoder";
 
 fn check_mcap_py(file: &Path, topics: &[String]) -> Output {
-    let root = repo_root();
-    let mut cmd = Command::new(venv_python());
-    cmd.arg(root.join("scripts/check_mcap.py")).arg(file).arg("--expect-metadata").arg("spacegrains");
+    let mut cmd = Command::new(venv_python(PY_IMPORTS));
+    cmd.arg(testkit::oracle("check_mcap.py")).arg(file).arg("--expect-metadata").arg("spacegrains");
     for t in topics {
         cmd.arg("--expect-topic").arg(t);
     }
-    cmd.current_dir(&root).output().unwrap()
+    cmd.current_dir(repo_root()).output().unwrap()
 }
 
 fn assert_check_mcap_ok(file: &Path, topics: &[String]) -> String {
@@ -564,7 +492,7 @@ fn read_report(path: &Path) -> serde_json::Value {
 
 #[test]
 fn quick_start_recording_decodes_with_python_readers() {
-    let tmp = TempDir::new("quick-start");
+    let tmp = temp_dir!("quick-start");
     let protocol = repo_root().join("recordings/protocols/quick-start.toml");
     let (status, stdout, stderr) = run_sim(&protocol, tmp.path(), &[], Duration::from_secs(600));
     assert_eq!(status.code(), Some(0), "quick start did not exit 0\n{}", describe(&status, &stdout, &stderr));
@@ -585,9 +513,8 @@ fn quick_start_recording_decodes_with_python_readers() {
     let stats = summary.stats.as_ref().expect("statistics record");
     let report = read_report(&tmp.path().join("quick-start.json"));
     assert_eq!(report["passed"], serde_json::Value::Bool(true), "report: {report:#}");
-    for (id, n) in &stats.channel_message_counts {
-        let topic = &summary.channels[id].topic;
-        assert_eq!(report["messages"][topic].as_u64(), Some(*n), "report's message count of {topic}");
+    for (topic, n) in testkit::recording::summary_counts(&summary) {
+        assert_eq!(report["messages"][&topic].as_u64(), Some(n), "report's message count of {topic}");
     }
 
     // Independently of the recorder's own bookkeeping: every message decodes with the twin's types,
@@ -674,7 +601,7 @@ fn diff_recordings(a: &[u8], b: &[u8]) -> Vec<String> {
 #[test]
 fn recording_is_byte_identical_across_thread_counts() {
     let protocol = test_protocol("e2e-all-streams.toml");
-    let (t1, t2) = (TempDir::new("threads1"), TempDir::new("threads2"));
+    let (t1, t2) = (temp_dir!("threads1"), temp_dir!("threads2"));
     for (dir, n) in [(&t1, "1"), (&t2, "2")] {
         let (status, stdout, stderr) =
             run_sim(&protocol, dir.path(), &["--threads", n, "--seed", "5"], Duration::from_secs(300));
@@ -709,7 +636,7 @@ fn event_engine_records_every_stream_reproducibly() {
     // streams (six walls' impacts, cameras, science), the engine named in the report, and the
     // same recording byte for byte when run twice with one seed.
     let protocol = test_protocol("e2e-all-streams.toml");
-    let (t1, t2) = (TempDir::new("event1"), TempDir::new("event2"));
+    let (t1, t2) = (temp_dir!("event1"), temp_dir!("event2"));
     for dir in [&t1, &t2] {
         let (status, stdout, stderr) =
             run_sim(&protocol, dir.path(), &["--engine", "event", "--seed", "5"], Duration::from_secs(300));
@@ -734,7 +661,7 @@ fn event_engine_records_every_stream_reproducibly() {
 
 #[test]
 fn sigkill_leaves_a_recording_readable_up_to_its_last_complete_chunk() {
-    let tmp = TempDir::new("sigkill");
+    let tmp = temp_dir!("sigkill");
     let protocol = test_protocol("e2e-long-cameras.toml");
     let mcap_path = tmp.path().join("e2e-long-cameras.mcap");
     let mut child = spawn_run(&protocol, tmp.path(), &[]);
@@ -763,7 +690,7 @@ fn sigkill_leaves_a_recording_readable_up_to_its_last_complete_chunk() {
 
 #[test]
 fn ctrl_c_finishes_the_recording_and_exits_130() {
-    let tmp = TempDir::new("sigint");
+    let tmp = temp_dir!("sigint");
     let protocol = test_protocol("e2e-long-cameras.toml");
     let mcap_path = tmp.path().join("e2e-long-cameras.mcap");
     let mut child = spawn_run(&protocol, tmp.path(), &[]);
@@ -807,7 +734,7 @@ fn line_of(file: &Path, prefix: &str) -> usize {
 }
 
 fn assert_bad_input(protocol: &Path, must_contain: &[String]) {
-    let tmp = TempDir::new("bad-input");
+    let tmp = temp_dir!("bad-input");
     let out = tmp.path().join("out");
     let (status, stdout, stderr) = run_sim(protocol, &out, &[], Duration::from_secs(60));
     let what = format!("{}\n{}", protocol.display(), describe(&status, &stdout, &stderr));
@@ -828,7 +755,7 @@ fn assert_bad_input(protocol: &Path, must_contain: &[String]) {
 
 #[test]
 fn check_lists_the_commands_as_the_twin_applies_them() {
-    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/protocols/quick-start.toml");
+    let quick = repo_root().join("recordings/protocols/quick-start.toml");
     let out = Command::new(SIM_NODE).arg("check").arg(&quick).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
@@ -837,7 +764,7 @@ fn check_lists_the_commands_as_the_twin_applies_them() {
         "{stdout}"
     );
     // ramp_s = 0 (and 1e-300) in the same protocol.
-    let tmp = TempDir::new("check-ramp");
+    let tmp = temp_dir!("check-ramp");
     let text = std::fs::read_to_string(&quick).unwrap();
     let zero = tmp.path().join("ramp0.toml");
     std::fs::write(&zero, text.replace("ramp_s = 0.2", "ramp_s = 0")).unwrap();
@@ -895,7 +822,7 @@ fn impossible_protocols_are_refused_before_anything_runs() {
 
 #[test]
 fn nonexistent_protocol_exits_2_with_a_clear_message() {
-    let tmp = TempDir::new("nonexistent");
+    let tmp = temp_dir!("nonexistent");
     let missing = tmp.path().join("no-such-protocol.toml");
     let out = tmp.path().join("out");
     let (status, stdout, stderr) = run_sim(&missing, &out, &[], Duration::from_secs(60));
@@ -912,7 +839,7 @@ fn nonexistent_protocol_exits_2_with_a_clear_message() {
 
 #[test]
 fn full_disk_stops_the_run_with_exit_3_and_a_readable_recording() {
-    let tmp = TempDir::new("full-disk");
+    let tmp = temp_dir!("full-disk");
     let disk = tmp.path().join("disk");
     std::fs::create_dir_all(&disk).unwrap();
     let protocol = test_protocol("e2e-long-cameras.toml");
@@ -977,13 +904,13 @@ fn full_disk_stops_the_run_with_exit_3_and_a_readable_recording() {
 #[test]
 fn failing_check_exits_1_and_reports_passed_false() {
     // Control: the same run expecting what it is (a gas) passes, so the failure below is the check's.
-    let ok = TempDir::new("gas");
+    let ok = temp_dir!("gas");
     let (status, stdout, stderr) =
         run_sim(&test_protocol("e2e-gas.toml"), ok.path(), &[], Duration::from_secs(300));
     assert_eq!(status.code(), Some(0), "control run\n{}", describe(&status, &stdout, &stderr));
     assert_eq!(read_report(&ok.path().join("e2e-gas.json"))["passed"], serde_json::Value::Bool(true));
 
-    let tmp = TempDir::new("wrong-regime");
+    let tmp = temp_dir!("wrong-regime");
     let (status, stdout, stderr) =
         run_sim(&test_protocol("e2e-wrong-regime.toml"), tmp.path(), &[], Duration::from_secs(300));
     let what = describe(&status, &stdout, &stderr);
@@ -1008,7 +935,7 @@ fn failing_check_exits_1_and_reports_passed_false() {
 
 #[test]
 fn truncation_checker_rejects_finished_and_damaged_recordings() {
-    let tmp = TempDir::new("checker");
+    let tmp = temp_dir!("checker");
     let (status, stdout, stderr) =
         run_sim(&test_protocol("e2e-gas.toml"), tmp.path(), &[], Duration::from_secs(300));
     assert_eq!(status.code(), Some(0), "{}", describe(&status, &stdout, &stderr));

@@ -26,7 +26,7 @@
 use granular::diagnostics::{classify_regime, ks_two_sample, CellExtent, RegimeConfig, ZRange};
 use granular::event::EventEngine;
 use granular::{CellPreset, Engine, EngineKind, Fidelity, SimConfig, SoftSphereEngine, WallId};
-use sim_node::instrument::twin::{Instrument, InstrumentConfig, Output, OutputSink, Piston};
+use sim_node::instrument::{Instrument, InstrumentConfig, Output, OutputSink, Piston};
 
 #[derive(Default)]
 struct Collect {
@@ -53,7 +53,7 @@ impl OutputSink for Collect {
                         ev.t_start_s,
                         ev.t_end_s,
                         ev.normal_speed_mps,
-                        ev.impulse_normal_ns,
+                        ev.impulse_normal_n_s,
                     ));
                     if ev.wall == WallId::BOTTOM || ev.wall == WallId::TOP {
                         self.piston_speeds.push(ev.normal_speed_mps);
@@ -156,7 +156,7 @@ fn run(kind: EngineKind, n: usize, warmup_s: f64, measure_s: f64, seed: u64) -> 
         use std::fmt::Write as _;
         let name = if kind == EngineKind::Dem { "dem" } else { "event" };
         let tag = format!("{dir}/{name}_n{n}_w{warmup_s}_s{seed}");
-        let mut csv = String::from("grain,wall,t_start_s,t_end_s,normal_speed_mps,impulse_normal_ns\n");
+        let mut csv = String::from("grain,wall,t_start_s,t_end_s,normal_speed_mps,impulse_normal_n_s\n");
         for (g, w, ts, te, v, j) in &sink.impacts {
             writeln!(csv, "{g},{w},{ts:.9},{te:.9},{v:.9e},{j:.9e}").unwrap();
         }

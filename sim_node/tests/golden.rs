@@ -1,6 +1,6 @@
 //! Golden runs: each shipped protocol's first 0.1 s, run now, compared message by message
 //! with its reference recording in `recordings/reference/` (made by
-//! `scripts/make-reference-recordings.sh` with the same options). The test reports the same
+//! `scripts/ci/make-reference-recordings.sh` with the same options). The test reports the same
 //! bytes, or names the first topic, time and field that differ. Regenerate the references
 //! only on purpose, with the reason in the commit.
 #![allow(clippy::unwrap_used)]
@@ -11,13 +11,14 @@ use std::process::Command;
 use msgs::spacegrains_msgs::{DriveState, PistonState};
 use recordings::{golden, reference_recording, PROTOCOLS};
 
-/// The references' length and options (scripts/make-reference-recordings.sh).
+/// The references' length and options (scripts/ci/make-reference-recordings.sh).
 const UNTIL_S: &str = "0.1";
 const UNTIL_NS: u64 = 100_000_000;
 
 #[test]
 fn every_shipped_protocol_matches_its_reference_recording() {
-    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("golden");
+    // One folder per test process: several runs of this test may share the target dir.
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("golden-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     let mut failures = Vec::new();
     for p in PROTOCOLS {
@@ -50,10 +51,13 @@ fn every_shipped_protocol_matches_its_reference_recording() {
             Some(d) => failures.push(format!("{}: {d}", p.name)),
         }
     }
+    if failures.is_empty() {
+        let _ = std::fs::remove_dir_all(&out); // kept for a look when a comparison fails
+    }
     assert!(
         failures.is_empty(),
         "recordings differ from their references (regenerate them with \
-         scripts/make-reference-recordings.sh only if the change is meant):\n{}",
+         scripts/ci/make-reference-recordings.sh only if the change is meant):\n{}",
         failures.join("\n")
     );
 }

@@ -12,26 +12,11 @@ use std::process::Command;
 use bridge::replay::{self, ReplayOptions};
 use bridge::rerun_sink::{RerunLogger, RerunOptions, RerunTarget};
 use msgs::catalogue::Catalogue;
-
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
+use testkit::repo_root;
 
 /// `./.venv/bin/rerun` (PyPI rerun-sdk, pinned), installing the Python tools once if needed.
 fn rerun_cli() -> PathBuf {
-    let root = repo_root();
-    let cli = root.join(".venv/bin/rerun");
-    let works = |p: &Path| Command::new(p).arg("--version").output().is_ok_and(|o| o.status.success());
-    if !works(&cli) {
-        let out = Command::new("bash")
-            .arg(root.join("scripts/setup-python.sh"))
-            .current_dir(&root)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&out.stderr));
-    }
-    assert!(works(&cli), "{} does not run", cli.display());
-    cli
+    testkit::venv_tool("rerun", &["--version"])
 }
 
 fn rrd(args: &[&str], files: &[&Path]) -> (bool, String) {
@@ -42,9 +27,7 @@ fn rrd(args: &[&str], files: &[&Path]) -> (bool, String) {
 
 #[test]
 fn quick_start_live_rrd_verifies_and_matches_its_replay() {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rerun_live");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = testkit::temp_dir!("live");
     let live = dir.join("live.rrd");
     let out = Command::new(env!("CARGO_BIN_EXE_sim_node"))
         .arg("run")

@@ -7,14 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
+use testkit::temp_dir;
 
-fn fresh_dir(tag: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sweep_cli").join(tag);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
 
 /// A grid of small Falcon-cube runs (R = 0.4 mm), `duration_s` each.
 fn spec(dir: &Path, name: &str, ns: &[usize], duration_s: f64) -> PathBuf {
@@ -40,7 +35,7 @@ fn point_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 
 #[test]
 fn killed_sweep_resumes_without_redoing_finished_points() {
-    let dir = fresh_dir("resume");
+    let dir = temp_dir!("resume");
     let ns = [40, 60, 80, 100, 120, 140];
     let spec = spec(&dir, "resume", &ns, 0.3);
     let out = dir.join("out");
@@ -116,7 +111,7 @@ fn directives(script: &str) -> BTreeMap<String, String> {
 
 #[test]
 fn slurm_export_is_a_job_array_whose_tasks_and_merge_work() {
-    let dir = fresh_dir("slurm");
+    let dir = temp_dir!("slurm");
     let ns = [20, 30, 40];
     let spec = spec(&dir, "slurmtest", &ns, 0.05);
     let export = dir.join("export");
@@ -186,7 +181,7 @@ fn slurm_export_is_a_job_array_whose_tasks_and_merge_work() {
 
 #[test]
 fn bisections_cannot_be_exported_and_are_told_so() {
-    let dir = fresh_dir("bisect_export");
+    let dir = temp_dir!("bisect_export");
     let p = dir.join("b.toml");
     std::fs::write(&p, "name = \"b\"\n[base]\ncell = \"piston\"\nn = 100\nduration_s = 1.0\n[bisect]\nn_lo = 100\nn_hi = 200\nresolution = 10\n").unwrap();
     let o = Command::new(SIM_NODE)

@@ -4,25 +4,15 @@
 //! recordings/validation/*.toml; this test fails if any of them fails.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
+
+use testkit::{repo_root, temp_dir};
 
 const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn fresh_dir(tag: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("validate_cli").join(tag);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 #[test]
 fn quick_subset_passes_and_writes_the_report() {
-    let out = fresh_dir("quick");
+    let out = temp_dir!("quick");
     let o = Command::new(SIM_NODE)
         .current_dir(repo_root())
         .args(["validate", "--quick", "--jobs", "2", "--out"])
@@ -65,7 +55,7 @@ fn quick_subset_passes_and_writes_the_report() {
 #[test]
 fn a_wrong_thesis_value_fails_the_case_and_the_exit_code() {
     // The comparison is real: the same measurement against a wrong "thesis" value fails.
-    let dir = fresh_dir("wrong");
+    let dir = temp_dir!("wrong");
     let cases = dir.join("cases");
     std::fs::create_dir_all(&cases).unwrap();
     let text =
@@ -89,7 +79,7 @@ fn a_wrong_thesis_value_fails_the_case_and_the_exit_code() {
 
 #[test]
 fn expensive_cases_are_listed_as_not_run_with_their_cost() {
-    let out = fresh_dir("not_run");
+    let out = temp_dir!("not_run");
     let o = Command::new(SIM_NODE)
         .current_dir(repo_root())
         .args(["validate", "maxwell-demon", "falcon-regimes", "--budget-core-s", "60", "--out"])
@@ -106,7 +96,7 @@ fn expensive_cases_are_listed_as_not_run_with_their_cost() {
 
 #[test]
 fn bad_case_files_and_unknown_cases_exit_2_naming_the_problem() {
-    let dir = fresh_dir("bad");
+    let dir = temp_dir!("bad");
     std::fs::write(dir.join("bad.toml"), "id = \"bad\"\ntarget = 1\ntitle = \"t\"\nsource = \"s\"\n[measure]\nkind = \"analytic_constants\"\n[[expect]]\nquantity = \"xi_0_9\"\nthesis = 6.35\ntolerance = { one_of = [\"I\"] }\n").unwrap();
     let o = Command::new(SIM_NODE).args(["validate", "--cases-dir"]).arg(&dir).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -138,7 +128,7 @@ fn every_shipped_case_and_sweep_file_loads() {
 
 #[test]
 fn engine_override_runs_the_event_engine_under_its_own_id_beside_the_dem_result() {
-    let out = fresh_dir("engine");
+    let out = temp_dir!("engine");
     let run = |extra: &[&str]| {
         Command::new(SIM_NODE)
             .current_dir(repo_root())

@@ -1,8 +1,8 @@
 //! The twin on Zenoh (rmw_zenoh convention), end to end: `sim_node run --zenoh` checked against
 //! an implementation nobody here wrote (PyPI `eclipse-zenoh` with `rosbags`' CDR, driven by
-//! `scripts/zenoh_twin.py`) and against its own recording (`bridge record`'s Zenoh listener).
+//! `scripts/oracles/zenoh_twin.py`) and against its own recording (`bridge record`'s Zenoh listener).
 //!
-//! Network safety: every test re-executes itself through `scripts/netns.sh`, i.e. inside a
+//! Network safety: every test re-executes itself through `scripts/ci/netns.sh`, i.e. inside a
 //! private network namespace with only the loopback interface, and checks that it is there
 //! before anything opens a session (docs/network-safety.md). Multicast scouting is off and
 //! every endpoint is on 127.0.0.1. With two peers on loopback and no scouting one listens and
@@ -21,10 +21,17 @@ use std::time::Duration;
 
 mod bus_support;
 use bus_support::*;
+use testkit::recording::message_counts;
+use testkit::{netns, repo_root, venv_python};
 
 /// What the independent client needs from the venv.
 const PY_IMPORTS: &str = "zenoh, zenoh.ext, rosbags.typesys";
-const SUITE: &str = "zenoh_interop";
+
+/// Outside the namespace, before the test re-runs inside: the venv with the client's imports
+/// (setting it up may download the pinned packages).
+fn prepare() {
+    venv_python(PY_IMPORTS);
+}
 
 /// A loopback-only Zenoh peer configuration in `dir`, with the data queue of
 /// config/zenoh-peer-loopback.json5 (16 batches, 20 ms before a drop).
@@ -59,12 +66,12 @@ const LATENCY_COMMANDS: u64 = 20;
 /// protocol run without a bus.
 #[test]
 fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
-    if !in_netns("python_zenoh_client_reads_the_twin_and_commands_the_drive", PY_IMPORTS) {
+    if !netns::enter("python_zenoh_client_reads_the_twin_and_commands_the_drive", prepare) {
         return;
     }
     let python = venv_python(PY_IMPORTS);
     let proto = protocol("zenoh-interop.toml");
-    let out_bus = temp_dir(SUITE, "bus");
+    let out_bus = testkit::temp_dir!("bus");
     let config = repo_root().join("config/zenoh-peer-loopback.json5");
     let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "max"])
         .args(["--bus-wait-s", "5"]) // time for the Python client to start and connect
@@ -73,7 +80,7 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
         .spawn()
         .unwrap();
     let py = Command::new(&python)
-        .arg(repo_root().join("scripts/zenoh_twin.py"))
+        .arg(testkit::oracle("zenoh_twin.py"))
         .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "90"])
         .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &FLOOD_RATE_HZ.to_string()])
         .args(["--latency-commands", &LATENCY_COMMANDS.to_string()])
@@ -101,16 +108,16 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
     assert_eq!(rep["pacing"]["commands_received"], on_topic + 2);
     assert_eq!(rep["pacing"]["commands_rejected"], flood_n / 10 + 4 + 1 + 1);
 
-    let bus_counts = mcap_counts(&out_bus.join("zenoh-interop.mcap"));
+    let bus_counts = message_counts(out_bus.join("zenoh-interop.mcap"));
     // Every command recorded on drive/command except the malformed one (no valid payload to
     // record), service requests included.
     assert_eq!(bus_counts["/spacegrains/drive/command"], on_topic - 1 + 2);
 
     // The same protocol without a bus: the same telemetry, message for message.
-    let out_ref = temp_dir(SUITE, "ref");
+    let out_ref = testkit::temp_dir!("ref");
     let st = sim_node(&proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
-    let ref_counts = mcap_counts(&out_ref.join("zenoh-interop.mcap"));
+    let ref_counts = message_counts(out_ref.join("zenoh-interop.mcap"));
     assert_eq!(bus_counts["/spacegrains/drive/ack"], on_topic + 2 + ref_counts["/spacegrains/drive/ack"]);
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
 }
@@ -128,7 +135,7 @@ fn python_zenoh_client_reads_the_twin_and_commands_the_drive() {
 #[test]
 #[ignore = "full-size flood, ~40 s: run with --ignored (docs/ICD.md, Commands and pacing)"]
 fn python_zenoh_full_flood_10_s_at_10000_per_s() {
-    if !in_netns("python_zenoh_full_flood_10_s_at_10000_per_s", PY_IMPORTS) {
+    if !netns::enter("python_zenoh_full_flood_10_s_at_10000_per_s", prepare) {
         return;
     }
     const FLOOD_S: u64 = 10;
@@ -136,7 +143,7 @@ fn python_zenoh_full_flood_10_s_at_10000_per_s() {
     let n = FLOOD_S * RATE_HZ;
     let python = venv_python(PY_IMPORTS);
     let proto = protocol("bus-flood.toml");
-    let out_bus = temp_dir(SUITE, "flood-bus");
+    let out_bus = testkit::temp_dir!("flood-bus");
     let config = repo_root().join("config/zenoh-peer-loopback.json5");
     let mut sim = sim_node(&proto, &out_bus, &["--zenoh", config.to_str().unwrap(), "--pace", "realtime"])
         .args(["--bus-wait-s", "5"]) // time for the Python client to start and connect
@@ -145,14 +152,14 @@ fn python_zenoh_full_flood_10_s_at_10000_per_s() {
         .spawn()
         .unwrap();
     let py = Command::new(&python)
-        .arg(repo_root().join("scripts/zenoh_twin.py"))
+        .arg(testkit::oracle("zenoh_twin.py"))
         .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "120"])
         .args(["--flood-s", &FLOOD_S.to_string(), "--flood-rate", &RATE_HZ.to_string()])
         .output()
         .unwrap();
     let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --zenoh");
     let peer_zero = ["wrong_verdict", "rejected_without_reason", "wrong_reason", "duplicated"];
-    check_full_flood(&py, sim_status, SUITE, &proto, &out_bus, "zenoh", n, FLOOD_S as f64, &peer_zero);
+    check_full_flood(&py, sim_status, &proto, &out_bus, "zenoh", n, FLOOD_S as f64, &peer_zero);
 }
 
 /// `bridge record`'s Zenoh listener, recording a twin on Zenoh, has the twin's topics and
@@ -162,7 +169,7 @@ fn python_zenoh_full_flood_10_s_at_10000_per_s() {
 /// and waits its second of discovery before the first step.
 #[test]
 fn bridge_record_over_zenoh_hears_what_the_twin_records() {
-    if !in_netns("bridge_record_over_zenoh_hears_what_the_twin_records", PY_IMPORTS) {
+    if !netns::enter("bridge_record_over_zenoh_hears_what_the_twin_records", prepare) {
         return;
     }
     record_over_zenoh(&protocol("e2e-all-streams.toml"), "e2e-all-streams");
@@ -170,7 +177,7 @@ fn bridge_record_over_zenoh_hears_what_the_twin_records() {
 }
 
 fn record_over_zenoh(proto: &Path, stem: &str) {
-    let out = temp_dir(SUITE, &format!("record-{stem}"));
+    let out = testkit::temp_dir!(&format!("record-{stem}"));
     let heard = out.join("heard.mcap");
     let recorder_cfg = peer_config(&out, "recorder", 7449, &[]);
     let twin_cfg = peer_config(&out, "twin", 7448, &[7449]);
@@ -199,8 +206,8 @@ fn record_over_zenoh(proto: &Path, stem: &str) {
     drop(listeners);
     assert!(sim_status.success(), "{stem}: {sim_status:?}");
     let rec = rec.unwrap();
-    let twin = mcap_counts(&out.join(format!("{stem}.mcap")));
-    let got = mcap_counts(&heard);
+    let twin = message_counts(out.join(format!("{stem}.mcap")));
+    let got = message_counts(&heard);
     assert_eq!(rec.counts, got);
     let rep = report(&out, stem);
     let z = &rep["transports"]["zenoh"];

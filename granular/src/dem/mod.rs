@@ -3,7 +3,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`verlet`] | linked cells + Verlet neighbour lists |
-//! | [`pipeline`] | the step: forces, integration, per-step wall data for sensors, health checks |
+//! | [`pipeline`] | the step, one file per stage: neighbour-list upkeep, forces, integration, gravity cache, per-step wall data for sensors, health checks |
 //!
 //! The cell, its grains, walls and contact law are the shared [`crate::model`].
 
@@ -53,8 +53,8 @@ impl Engine for SoftSphereEngine {
     fn set_gravity(&mut self, field: Box<dyn AccelerationField>) {
         SoftSphereEngine::set_gravity(self, field)
     }
-    fn take_wall_impulses_ns(&mut self, out: &mut Vec<Vector3<f64>>) {
-        SoftSphereEngine::take_wall_impulses_ns(self, out)
+    fn take_wall_impulses_n_s(&mut self, out: &mut Vec<Vector3<f64>>) {
+        SoftSphereEngine::take_wall_impulses_n_s(self, out)
     }
     fn drain_impacts(&mut self) -> Vec<ImpactEvent> {
         SoftSphereEngine::drain_impacts(self)

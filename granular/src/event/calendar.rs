@@ -1,6 +1,6 @@
-//! The event calendar: a binary heap of predicted events, earliest first, with lazy
+//! The event calendar: a 4-ary min-heap of predicted events, earliest first, with lazy
 //! invalidation by per-grain event counters (an event is stale once any grain it involves
-//! has had another event since it was predicted). O(log n) per push and pop (a 4-ary heap).
+//! has had another event since it was predicted). O(log n) per push and pop.
 
 use std::cmp::Ordering;
 
@@ -92,7 +92,7 @@ impl Slot {
 /// four children share two cache lines, so a pop touches fewer lines.
 const ARITY: usize = 4;
 
-/// The calendar: a 4-ary min-heap of [`Slot`]s. The pop order is the strict total order
+/// The calendar: a 4-ary min-heap of `Slot`s. The pop order is the strict total order
 /// (time, insertion number), whatever the heap's layout.
 #[derive(Debug, Default)]
 pub struct Calendar {

@@ -88,7 +88,7 @@ struct Pulse {
     wall: usize,
     t0_s: f64,
     duration_s: f64,
-    impulse_ns: Vector3<f64>,
+    impulse_n_s: Vector3<f64>,
     done: f64,
 }
 
@@ -131,7 +131,7 @@ pub struct EventEngine {
     /// included (opposed pistons; ±∞ for the moving box, whose faces are always searched).
     piston_reach_m: [f64; 2],
     pulses: Vec<Pulse>,
-    wall_impulse_ns: Vec<Vector3<f64>>,
+    wall_impulse_n_s: Vec<Vector3<f64>>,
     impacts: Vec<ImpactEvent>,
     impacts_dropped: u64,
     view: OnceCell<Grains>,
@@ -214,7 +214,7 @@ impl EventEngine {
             a_bound: [0.0; 2],
             piston_reach_m: [f64::INFINITY, f64::NEG_INFINITY],
             pulses: Vec::new(),
-            wall_impulse_ns: vec![Vector3::zeros(); nwalls],
+            wall_impulse_n_s: vec![Vector3::zeros(); nwalls],
             impacts: Vec::new(),
             impacts_dropped: 0,
             view: OnceCell::new(),
@@ -605,15 +605,15 @@ impl EventEngine {
         }
         let jn = jv.dot(&gap.n);
         if jn > 0.0 {
-            self.pulses.push(Pulse { wall: w.index(), t0_s: t, duration_s: tc, impulse_ns: -jv, done: 0.0 });
+            self.pulses.push(Pulse { wall: w.index(), t0_s: t, duration_s: tc, impulse_n_s: -jv, done: 0.0 });
             let ev = ImpactEvent {
                 grain: i as u32,
                 wall: w,
                 t_start_s: t,
                 t_end_s: t + tc,
                 normal_speed_mps: -gv.dot(&gap.n),
-                impulse_normal_ns: jn,
-                impulse_ns: -jv,
+                impulse_normal_n_s: jn,
+                impulse_n_s: -jv,
                 peak_force_n: std::f64::consts::FRAC_PI_2 * jn / tc,
                 point_m: p - gap.n * r,
             };
@@ -748,21 +748,21 @@ impl Engine for EventEngine {
         self.dirty = true;
         self.view = OnceCell::new();
     }
-    fn take_wall_impulses_ns(&mut self, out: &mut Vec<Vector3<f64>>) {
+    fn take_wall_impulses_n_s(&mut self, out: &mut Vec<Vector3<f64>>) {
         let t = self.t_now;
         for p in &mut self.pulses {
             let u = ((t - p.t0_s) / p.duration_s).clamp(0.0, 1.0);
             let frac = 0.5 * (1.0 - (std::f64::consts::PI * u).cos());
             let frac = if u >= 1.0 { 1.0 } else { frac };
-            if let Some(acc) = self.wall_impulse_ns.get_mut(p.wall) {
-                *acc += p.impulse_ns * (frac - p.done);
+            if let Some(acc) = self.wall_impulse_n_s.get_mut(p.wall) {
+                *acc += p.impulse_n_s * (frac - p.done);
             }
             p.done = frac;
         }
         self.pulses.retain(|p| p.done < 1.0);
         out.clear();
-        out.extend_from_slice(&self.wall_impulse_ns);
-        self.wall_impulse_ns.fill(Vector3::zeros());
+        out.extend_from_slice(&self.wall_impulse_n_s);
+        self.wall_impulse_n_s.fill(Vector3::zeros());
     }
     fn drain_impacts(&mut self) -> Vec<ImpactEvent> {
         std::mem::take(&mut self.impacts)

@@ -334,132 +334,20 @@ impl SimConfig {
     /// Checks every field; the error names the field, its value and the limit.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = &self.cell;
-        positive("cell.width_x_m", c.width_x_m)?;
-        positive("cell.width_y_m", c.width_y_m)?;
-        positive("cell.piston_gap_m", c.piston_gap_m)?;
-        non_negative("cell.frequency_hz", c.frequency_hz)?;
-        non_negative("cell.bottom.amplitude_m", c.bottom.amplitude_m)?;
-        non_negative("cell.top.amplitude_m", c.top.amplitude_m)?;
-        finite("cell.bottom.phase_rad", c.bottom.phase_rad)?;
-        finite("cell.top.phase_rad", c.top.phase_rad)?;
-        if c.motion == CellMotion::OpposedPistons {
-            positive("cell.vessel_height_m", c.vessel_height_m)?;
-        }
-        if self.species.is_empty() {
-            return Err(ConfigError::new("species", 0.0, "needs at least one grain species"));
-        }
-        for (k, s) in self.species.iter().enumerate() {
-            positive(&format!("species[{k}].radius_m"), s.radius_m)?;
-            positive(&format!("species[{k}].density_kg_m3"), s.density_kg_m3)?;
-        }
+        validate_cell_fields(c)?;
+        validate_species(&self.species)?;
         let r_max = self.max_radius_m();
-        let min_width = c.width_x_m.min(c.width_y_m);
-        if min_width <= 2.0 * r_max {
-            return Err(ConfigError::new(
-                "cell.width_x_m/width_y_m",
-                min_width,
-                &format!("must exceed one grain diameter ({:.6} m)", 2.0 * r_max),
-            ));
-        }
-        match c.motion {
-            CellMotion::WholeBox => {
-                if c.top.amplitude_m != c.bottom.amplitude_m || c.top.phase_rad != c.bottom.phase_rad {
-                    return Err(ConfigError::new(
-                        "cell.top",
-                        c.top.amplitude_m,
-                        "in whole_box motion the top drive must equal the bottom drive",
-                    ));
-                }
-            }
-            CellMotion::OpposedPistons => {
-                let min_gap = c.min_gap_m();
-                if min_gap < 4.0 * r_max {
-                    return Err(ConfigError::new(
-                        "cell.piston_gap_m",
-                        c.piston_gap_m,
-                        &format!(
-                            "the pistons would come within {min_gap:.6} m of each other; they \
-                             must stay at least two grain diameters ({:.6} m) apart",
-                            4.0 * r_max
-                        ),
-                    ));
-                }
-                let half_h = c.vessel_height_m / 2.0;
-                let bottom_low = -c.piston_gap_m / 2.0 - c.bottom.amplitude_m;
-                let top_high = c.piston_gap_m / 2.0 + c.top.amplitude_m;
-                if bottom_low < -half_h - 1e-12 || top_high > half_h + 1e-12 {
-                    return Err(ConfigError::new(
-                        "cell.piston_gap_m",
-                        c.piston_gap_m,
-                        &format!(
-                            "L/2 + A must stay within the vessel's half height {half_h:.6} m \
-                             (the pistons would reach z = {bottom_low:.6} … {top_high:.6} m)"
-                        ),
-                    ));
-                }
-            }
-        }
-        for (k, p) in c.partitions.iter().enumerate() {
-            positive(&format!("cell.partitions[{k}].height_m"), p.height_m)?;
-            finite(&format!("cell.partitions[{k}].z_center_m"), p.z_center_m)?;
-        }
-        let m = &self.material;
-        finite("material.restitution", m.restitution)?;
-        if !(m.restitution > 0.0 && m.restitution <= 1.0) {
-            return Err(ConfigError::new("material.restitution", m.restitution, "must be in (0, 1]"));
-        }
-        non_negative("material.friction", m.friction)?;
-        if let Some(w) = m.wall_friction {
-            non_negative("material.wall_friction", w)?;
-        }
-        if let Some(kt) = m.tangential_stiffness_kg_per_s {
-            positive("material.tangential_stiffness_kg_per_s", kt)?;
-        }
-        match m.stiffness {
-            Stiffness::Explicit { k_n_n_per_m } => positive("material.stiffness.k_n_n_per_m", k_n_n_per_m)?,
-            Stiffness::OverlapAtSpeed { max_overlap_fraction, reference_speed_mps } => {
-                positive("material.stiffness.max_overlap_fraction", max_overlap_fraction)?;
-                if max_overlap_fraction > 0.1 {
-                    return Err(ConfigError::new(
-                        "material.stiffness.max_overlap_fraction",
-                        max_overlap_fraction,
-                        "must be ≤ 0.1 (soft-sphere contacts need small overlaps)",
-                    ));
-                }
-                match reference_speed_mps {
-                    Some(v) => positive("material.stiffness.reference_speed_mps", v)?,
-                    None => {
-                        if c.max_amplitude_m() * c.omega_rad_s() <= 0.0 {
-                            return Err(ConfigError::new(
-                                "material.stiffness.reference_speed_mps",
-                                0.0,
-                                "the overlap rule needs a reference speed: the drive's 2Aω is \
-                                 0, so give reference_speed_mps",
-                            ));
-                        }
-                    }
-                }
-            }
-        }
-        let i = &self.integration;
-        finite("integration.steps_per_contact", i.steps_per_contact)?;
-        if i.steps_per_contact < MIN_STEPS_PER_CONTACT {
-            return Err(ConfigError::new(
-                "integration.steps_per_contact",
-                i.steps_per_contact,
-                &format!(
-                    "dt too large for a stable, accurate contact: need dt ≤ Δt_c/{MIN_STEPS_PER_CONTACT}"
-                ),
-            ));
-        }
-        if i.steps_per_contact > 1.0e5 {
-            return Err(ConfigError::new(
-                "integration.steps_per_contact",
-                i.steps_per_contact,
-                "must be ≤ 100000",
-            ));
-        }
-        // Do the grains fit? Compare with the volume between the pistons at t = 0.
+        validate_width(c, r_max)?;
+        validate_drive(c, r_max)?;
+        validate_partitions(&c.partitions)?;
+        validate_material(&self.material, c)?;
+        validate_integration(&self.integration)?;
+        self.validate_packing()
+    }
+
+    /// Checks that the grains fit: their volume against the volume between the pistons at t = 0.
+    fn validate_packing(&self) -> Result<(), ConfigError> {
+        let c = &self.cell;
         let z0_b = -c.piston_gap_m / 2.0 + c.bottom.amplitude_m * c.bottom.phase_rad.sin();
         let z0_t = c.piston_gap_m / 2.0 + c.top.amplitude_m * c.top.phase_rad.sin();
         let v0 = c.width_x_m * c.width_y_m * (z0_t - z0_b).max(0.0);
@@ -477,4 +365,164 @@ impl SimConfig {
         }
         Ok(())
     }
+}
+
+/// Checks the cell's scalar fields: widths, gap, frequency, drive amplitudes and phases, height.
+fn validate_cell_fields(c: &CellConfig) -> Result<(), ConfigError> {
+    positive("cell.width_x_m", c.width_x_m)?;
+    positive("cell.width_y_m", c.width_y_m)?;
+    positive("cell.piston_gap_m", c.piston_gap_m)?;
+    non_negative("cell.frequency_hz", c.frequency_hz)?;
+    non_negative("cell.bottom.amplitude_m", c.bottom.amplitude_m)?;
+    non_negative("cell.top.amplitude_m", c.top.amplitude_m)?;
+    finite("cell.bottom.phase_rad", c.bottom.phase_rad)?;
+    finite("cell.top.phase_rad", c.top.phase_rad)?;
+    if c.motion == CellMotion::OpposedPistons {
+        positive("cell.vessel_height_m", c.vessel_height_m)?;
+    }
+    Ok(())
+}
+
+/// Checks that there is at least one species and that each has a positive radius and density.
+fn validate_species(species: &[GrainSpecies]) -> Result<(), ConfigError> {
+    if species.is_empty() {
+        return Err(ConfigError::new("species", 0.0, "needs at least one grain species"));
+    }
+    for (k, s) in species.iter().enumerate() {
+        positive(&format!("species[{k}].radius_m"), s.radius_m)?;
+        positive(&format!("species[{k}].density_kg_m3"), s.density_kg_m3)?;
+    }
+    Ok(())
+}
+
+/// Checks that the cell is wider than one grain diameter (`r_max` is the largest radius).
+fn validate_width(c: &CellConfig, r_max: f64) -> Result<(), ConfigError> {
+    let min_width = c.width_x_m.min(c.width_y_m);
+    if min_width <= 2.0 * r_max {
+        return Err(ConfigError::new(
+            "cell.width_x_m/width_y_m",
+            min_width,
+            &format!("must exceed one grain diameter ({:.6} m)", 2.0 * r_max),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the drive against the cell motion: equal drives for the rigid box, piston travel otherwise.
+fn validate_drive(c: &CellConfig, r_max: f64) -> Result<(), ConfigError> {
+    match c.motion {
+        CellMotion::WholeBox => {
+            if c.top.amplitude_m != c.bottom.amplitude_m || c.top.phase_rad != c.bottom.phase_rad {
+                return Err(ConfigError::new(
+                    "cell.top",
+                    c.top.amplitude_m,
+                    "in whole_box motion the top drive must equal the bottom drive",
+                ));
+            }
+            Ok(())
+        }
+        CellMotion::OpposedPistons => validate_piston_travel(c, r_max),
+    }
+}
+
+/// Checks that opposed pistons stay two grain diameters apart and within the vessel.
+fn validate_piston_travel(c: &CellConfig, r_max: f64) -> Result<(), ConfigError> {
+    let min_gap = c.min_gap_m();
+    if min_gap < 4.0 * r_max {
+        return Err(ConfigError::new(
+            "cell.piston_gap_m",
+            c.piston_gap_m,
+            &format!(
+                "the pistons would come within {min_gap:.6} m of each other; they \
+                 must stay at least two grain diameters ({:.6} m) apart",
+                4.0 * r_max
+            ),
+        ));
+    }
+    let half_h = c.vessel_height_m / 2.0;
+    let bottom_low = -c.piston_gap_m / 2.0 - c.bottom.amplitude_m;
+    let top_high = c.piston_gap_m / 2.0 + c.top.amplitude_m;
+    if bottom_low < -half_h - 1e-12 || top_high > half_h + 1e-12 {
+        return Err(ConfigError::new(
+            "cell.piston_gap_m",
+            c.piston_gap_m,
+            &format!(
+                "L/2 + A must stay within the vessel's half height {half_h:.6} m \
+                 (the pistons would reach z = {bottom_low:.6} … {top_high:.6} m)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks each partition's height and centre.
+fn validate_partitions(partitions: &[PartitionConfig]) -> Result<(), ConfigError> {
+    for (k, p) in partitions.iter().enumerate() {
+        positive(&format!("cell.partitions[{k}].height_m"), p.height_m)?;
+        finite(&format!("cell.partitions[{k}].z_center_m"), p.z_center_m)?;
+    }
+    Ok(())
+}
+
+/// Checks restitution, friction and tangential stiffness, then the normal stiffness rule.
+fn validate_material(m: &Material, c: &CellConfig) -> Result<(), ConfigError> {
+    finite("material.restitution", m.restitution)?;
+    if !(m.restitution > 0.0 && m.restitution <= 1.0) {
+        return Err(ConfigError::new("material.restitution", m.restitution, "must be in (0, 1]"));
+    }
+    non_negative("material.friction", m.friction)?;
+    if let Some(w) = m.wall_friction {
+        non_negative("material.wall_friction", w)?;
+    }
+    if let Some(kt) = m.tangential_stiffness_kg_per_s {
+        positive("material.tangential_stiffness_kg_per_s", kt)?;
+    }
+    validate_stiffness(m.stiffness, c)
+}
+
+/// Checks the normal stiffness rule; the overlap rule without a speed needs a moving drive.
+fn validate_stiffness(stiffness: Stiffness, c: &CellConfig) -> Result<(), ConfigError> {
+    match stiffness {
+        Stiffness::Explicit { k_n_n_per_m } => positive("material.stiffness.k_n_n_per_m", k_n_n_per_m),
+        Stiffness::OverlapAtSpeed { max_overlap_fraction, reference_speed_mps } => {
+            positive("material.stiffness.max_overlap_fraction", max_overlap_fraction)?;
+            if max_overlap_fraction > 0.1 {
+                return Err(ConfigError::new(
+                    "material.stiffness.max_overlap_fraction",
+                    max_overlap_fraction,
+                    "must be ≤ 0.1 (soft-sphere contacts need small overlaps)",
+                ));
+            }
+            match reference_speed_mps {
+                Some(v) => positive("material.stiffness.reference_speed_mps", v),
+                None if c.max_amplitude_m() * c.omega_rad_s() <= 0.0 => Err(ConfigError::new(
+                    "material.stiffness.reference_speed_mps",
+                    0.0,
+                    "the overlap rule needs a reference speed: the drive's 2Aω is \
+                     0, so give reference_speed_mps",
+                )),
+                None => Ok(()),
+            }
+        }
+    }
+}
+
+/// Checks that the steps per contact are finite and between the stable minimum and 100000.
+fn validate_integration(i: &IntegrationConfig) -> Result<(), ConfigError> {
+    finite("integration.steps_per_contact", i.steps_per_contact)?;
+    if i.steps_per_contact < MIN_STEPS_PER_CONTACT {
+        return Err(ConfigError::new(
+            "integration.steps_per_contact",
+            i.steps_per_contact,
+            &format!("dt too large for a stable, accurate contact: need dt ≤ Δt_c/{MIN_STEPS_PER_CONTACT}"),
+        ));
+    }
+    if i.steps_per_contact > 1.0e5 {
+        return Err(ConfigError::new(
+            "integration.steps_per_contact",
+            i.steps_per_contact,
+            "must be ≤ 100000",
+        ));
+    }
+    Ok(())
 }

@@ -75,7 +75,7 @@ pub trait Engine: Send {
     fn set_gravity(&mut self, field: Box<dyn AccelerationField>);
     /// Moves into `out` the impulse ∫F dt (N·s) the grains put on each wall since the last
     /// call, indexed by [`super::WallId::index`].
-    fn take_wall_impulses_ns(&mut self, out: &mut Vec<Vector3<f64>>);
+    fn take_wall_impulses_n_s(&mut self, out: &mut Vec<Vector3<f64>>);
     /// The impacts completed (DEM) or resolved (event engine) since the last call.
     fn drain_impacts(&mut self) -> Vec<ImpactEvent>;
     /// Impacts dropped because nobody drained them.
@@ -146,9 +146,9 @@ pub struct ImpactEvent {
     /// Normal impact speed at first contact (m/s, ≥ 0 when approaching).
     pub normal_speed_mps: f64,
     /// Normal impulse ∫F·n dt delivered to the wall (N·s).
-    pub impulse_normal_ns: f64,
+    pub impulse_normal_n_s: f64,
     /// Impulse vector ∫F dt on the wall (N·s).
-    pub impulse_ns: Vector3<f64>,
+    pub impulse_n_s: Vector3<f64>,
     /// Largest normal force during the episode (N).
     pub peak_force_n: f64,
     /// Contact point at first contact (m).

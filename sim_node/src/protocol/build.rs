@@ -579,6 +579,7 @@ fn build_step(o: &Origin, i: usize, s: &RawStep) -> R<TimelineStep> {
     Ok(TimelineStep { label: s.label.clone(), action })
 }
 
+/// Builds `checks[i]`: its kind's fields, then its window within the run's `duration_s`.
 fn build_check(
     o: &Origin,
     i: usize,
@@ -587,122 +588,180 @@ fn build_check(
     cfg: &SimConfig,
     cell: &CellPreset,
 ) -> R<Check> {
-    let p = format!("checks[{i}]");
-    let f = |name: &str| format!("{p}.{name}");
-    let set = [
-        ("expect", c.expect.is_some()),
-        ("min_fraction", c.min_fraction.is_some()),
-        ("expect_z_mm", c.expect_z_mm.is_some()),
-        ("tolerance_mm", c.tolerance_mm.is_some()),
-        ("min_j", c.min_j.is_some()),
-        ("max_j", c.max_j.is_some()),
-    ];
-    let common = ["kind", "name", "from_s", "to_s"];
-    let takes =
-        |extra: &[&'static str]| -> Vec<&'static str> { common.iter().chain(extra).copied().collect() };
-    let kind_name = match c.kind {
-        CheckKindName::Regime => "regime",
-        CheckKindName::ClusterPosition => "cluster_position",
-        CheckKindName::Ks => "ks",
-        CheckKindName::Compartments => "compartments",
-        CheckKindName::Temperature => "temperature",
+    let x = CheckFields::new(o, i, c);
+    let kind = match c.kind {
+        CheckKindName::Regime => regime_check(&x)?,
+        CheckKindName::Ks => ks_check(&x)?,
+        CheckKindName::Compartments => compartments_check(&x, cell)?,
+        CheckKindName::ClusterPosition => cluster_position_check(&x, cfg)?,
+        CheckKindName::Temperature => temperature_check(&x)?,
     };
-    let what = format!("kind = \"{kind_name}\"");
-    let expect = || -> R<&str> {
-        c.expect
-            .as_deref()
-            .ok_or_else(|| o.malformed(&f("expect"), format!("missing field (required by {what})")))
-    };
-    let unknown_expect = |got: &str, options: &str| {
-        o.malformed(&f("expect"), format!("unknown value `{got}` for {what}, expected one of {options}"))
-    };
-    let min_fraction = || -> R<f64> {
-        let v = finite(o, &f("min_fraction"), c.min_fraction.unwrap_or(0.8))?;
+    let (from_s, to_s) = check_window(&x, duration_s)?;
+    Ok(Check { name: c.name.clone(), from_s, to_s, kind })
+}
+
+/// One `[[checks]]` entry as written, with where it is (`checks[i]`) and what it is
+/// (`kind = "…"`), for its error messages.
+struct CheckFields<'a> {
+    o: &'a Origin,
+    c: &'a RawCheck,
+    /// `checks[i]`.
+    p: String,
+    /// `kind = "…"`.
+    what: String,
+}
+
+impl<'a> CheckFields<'a> {
+    /// The entry `c` at `checks[i]`.
+    fn new(o: &'a Origin, i: usize, c: &'a RawCheck) -> Self {
+        let kind_name = match c.kind {
+            CheckKindName::Regime => "regime",
+            CheckKindName::ClusterPosition => "cluster_position",
+            CheckKindName::Ks => "ks",
+            CheckKindName::Compartments => "compartments",
+            CheckKindName::Temperature => "temperature",
+        };
+        CheckFields { o, c, p: format!("checks[{i}]"), what: format!("kind = \"{kind_name}\"") }
+    }
+
+    /// The path of field `name` of this entry.
+    fn f(&self, name: &str) -> String {
+        format!("{}.{name}", self.p)
+    }
+
+    /// Refuses a set field that this kind does not take (`kind`, `name`, `from_s`, `to_s`
+    /// and `extra`).
+    fn only(&self, extra: &[&'static str]) -> R<()> {
+        let c = self.c;
+        let set = [
+            ("expect", c.expect.is_some()),
+            ("min_fraction", c.min_fraction.is_some()),
+            ("expect_z_mm", c.expect_z_mm.is_some()),
+            ("tolerance_mm", c.tolerance_mm.is_some()),
+            ("min_j", c.min_j.is_some()),
+            ("max_j", c.max_j.is_some()),
+        ];
+        let common = ["kind", "name", "from_s", "to_s"];
+        let takes: Vec<&'static str> = common.iter().chain(extra).copied().collect();
+        only(self.o, &self.p, &self.what, &takes, &set)
+    }
+
+    /// The `expect` field, which this kind requires.
+    fn expect(&self) -> R<&'a str> {
+        self.c.expect.as_deref().ok_or_else(|| {
+            self.o.malformed(&self.f("expect"), format!("missing field (required by {})", self.what))
+        })
+    }
+
+    /// The error for an `expect` value `got` that is none of `options`.
+    fn unknown_expect(&self, got: &str, options: &str) -> ProtocolError {
+        self.o.malformed(
+            &self.f("expect"),
+            format!("unknown value `{got}` for {}, expected one of {options}", self.what),
+        )
+    }
+
+    /// The `min_fraction` field, in (0, 1], 0.8 if not set.
+    fn min_fraction(&self) -> R<f64> {
+        let v = finite(self.o, &self.f("min_fraction"), self.c.min_fraction.unwrap_or(0.8))?;
         if v > 0.0 && v <= 1.0 {
             Ok(v)
         } else {
-            Err(o.refused(&f("min_fraction"), format!("must be in (0, 1] (got {v})")))
+            Err(self.o.refused(&self.f("min_fraction"), format!("must be in (0, 1] (got {v})")))
         }
-    };
-    let kind = match c.kind {
-        CheckKindName::Regime => {
-            only(o, &p, &what, &takes(&["expect", "min_fraction"]), &set)?;
-            let e = expect()?;
-            let names: Vec<&str> = RegimeExpectation::ALL.iter().map(|r| r.name()).collect();
-            CheckKind::Regime {
-                expect: RegimeExpectation::from_name(e)
-                    .ok_or_else(|| unknown_expect(e, &names.join(", ")))?,
-                min_fraction: min_fraction()?,
-            }
+    }
+}
+
+/// `kind = "regime"`: the expected regime and the fraction of samples that must show it.
+fn regime_check(x: &CheckFields) -> R<CheckKind> {
+    x.only(&["expect", "min_fraction"])?;
+    let e = x.expect()?;
+    let names: Vec<&str> = RegimeExpectation::ALL.iter().map(|r| r.name()).collect();
+    Ok(CheckKind::Regime {
+        expect: RegimeExpectation::from_name(e).ok_or_else(|| x.unknown_expect(e, &names.join(", ")))?,
+        min_fraction: x.min_fraction()?,
+    })
+}
+
+/// `kind = "ks"`: uniform or clustered, and the fraction of samples that must show it.
+fn ks_check(x: &CheckFields) -> R<CheckKind> {
+    x.only(&["expect", "min_fraction"])?;
+    let e = x.expect()?;
+    Ok(CheckKind::Ks {
+        expect: KsExpectation::from_name(e).ok_or_else(|| x.unknown_expect(e, "uniform, clustered"))?,
+        min_fraction: x.min_fraction()?,
+    })
+}
+
+/// `kind = "compartments"`: the expected filling, in the Maxwell-demon cell only.
+fn compartments_check(x: &CheckFields, cell: &CellPreset) -> R<CheckKind> {
+    x.only(&["expect", "min_fraction"])?;
+    let e = x.expect()?;
+    let expect = CompartmentState::from_name(e)
+        .ok_or_else(|| x.unknown_expect(e, "one_trap, two_traps, homogeneous"))?;
+    if !matches!(cell, CellPreset::MaxwellDemon { .. }) {
+        return Err(x.o.refused(
+            &x.f("kind"),
+            format!("compartment checks need the maxwell_demon cell (this cell is {})", cell.name()),
+        ));
+    }
+    Ok(CheckKind::Compartments { expect, min_fraction: x.min_fraction()? })
+}
+
+/// `kind = "cluster_position"`: the expected cluster height (inside the cell) and tolerance.
+fn cluster_position_check(x: &CheckFields, cfg: &SimConfig) -> R<CheckKind> {
+    let (o, c, what) = (x.o, x.c, &x.what);
+    x.only(&["expect_z_mm", "tolerance_mm"])?;
+    let z = finite(o, &x.f("expect_z_mm"), required(o, &x.f("expect_z_mm"), what, c.expect_z_mm)?)?;
+    let tol = positive(o, &x.f("tolerance_mm"), required(o, &x.f("tolerance_mm"), what, c.tolerance_mm)?)?;
+    let (lo, hi) = cfg.cell.z_extent_m();
+    if mm(z) < lo || mm(z) > hi {
+        return Err(o.refused(
+            &x.f("expect_z_mm"),
+            format!(
+                "z = {z} mm is outside the cell ({:.1} … {:.1} mm): no cluster can be there",
+                lo * 1e3,
+                hi * 1e3
+            ),
+        ));
+    }
+    Ok(CheckKind::ClusterPosition { expect_z_m: mm(z), tolerance_m: mm(tol) })
+}
+
+/// `kind = "temperature"`: bounds on the granular temperature (J), at least one of them.
+fn temperature_check(x: &CheckFields) -> R<CheckKind> {
+    let o = x.o;
+    x.only(&["min_j", "max_j"])?;
+    let min_j = x.c.min_j.map(|v| non_negative(o, &x.f("min_j"), v)).transpose()?;
+    let max_j = x.c.max_j.map(|v| non_negative(o, &x.f("max_j"), v)).transpose()?;
+    match (min_j, max_j) {
+        (None, None) => {
+            return Err(o.malformed(&x.p, format!("{} needs min_j, max_j or both", x.what)));
         }
-        CheckKindName::Ks => {
-            only(o, &p, &what, &takes(&["expect", "min_fraction"]), &set)?;
-            let e = expect()?;
-            CheckKind::Ks {
-                expect: KsExpectation::from_name(e).ok_or_else(|| unknown_expect(e, "uniform, clustered"))?,
-                min_fraction: min_fraction()?,
-            }
+        (Some(lo), Some(hi)) if lo > hi => {
+            return Err(o.refused(&x.f("min_j"), format!("min_j = {lo} J is above max_j = {hi} J")));
         }
-        CheckKindName::Compartments => {
-            only(o, &p, &what, &takes(&["expect", "min_fraction"]), &set)?;
-            let e = expect()?;
-            let expect = CompartmentState::from_name(e)
-                .ok_or_else(|| unknown_expect(e, "one_trap, two_traps, homogeneous"))?;
-            if !matches!(cell, CellPreset::MaxwellDemon { .. }) {
-                return Err(o.refused(
-                    &f("kind"),
-                    format!("compartment checks need the maxwell_demon cell (this cell is {})", cell.name()),
-                ));
-            }
-            CheckKind::Compartments { expect, min_fraction: min_fraction()? }
-        }
-        CheckKindName::ClusterPosition => {
-            only(o, &p, &what, &takes(&["expect_z_mm", "tolerance_mm"]), &set)?;
-            let z = finite(o, &f("expect_z_mm"), required(o, &f("expect_z_mm"), &what, c.expect_z_mm)?)?;
-            let tol =
-                positive(o, &f("tolerance_mm"), required(o, &f("tolerance_mm"), &what, c.tolerance_mm)?)?;
-            let (lo, hi) = cfg.cell.z_extent_m();
-            if mm(z) < lo || mm(z) > hi {
-                return Err(o.refused(
-                    &f("expect_z_mm"),
-                    format!(
-                        "z = {z} mm is outside the cell ({:.1} … {:.1} mm): no cluster can be there",
-                        lo * 1e3,
-                        hi * 1e3
-                    ),
-                ));
-            }
-            CheckKind::ClusterPosition { expect_z_m: mm(z), tolerance_m: mm(tol) }
-        }
-        CheckKindName::Temperature => {
-            only(o, &p, &what, &takes(&["min_j", "max_j"]), &set)?;
-            let min_j = c.min_j.map(|v| non_negative(o, &f("min_j"), v)).transpose()?;
-            let max_j = c.max_j.map(|v| non_negative(o, &f("max_j"), v)).transpose()?;
-            match (min_j, max_j) {
-                (None, None) => {
-                    return Err(o.malformed(&p, format!("{what} needs min_j, max_j or both")));
-                }
-                (Some(lo), Some(hi)) if lo > hi => {
-                    return Err(o.refused(&f("min_j"), format!("min_j = {lo} J is above max_j = {hi} J")));
-                }
-                _ => {}
-            }
-            CheckKind::Temperature { min_j, max_j }
-        }
-    };
-    let from_s = non_negative(o, &f("from_s"), c.from_s.unwrap_or(0.0))?;
-    let to_s = non_negative(o, &f("to_s"), c.to_s.unwrap_or(duration_s))?;
+        _ => {}
+    }
+    Ok(CheckKind::Temperature { min_j, max_j })
+}
+
+/// The check's window (`from_s`, `to_s`) in s: not empty, and within the run's `duration_s`.
+fn check_window(x: &CheckFields, duration_s: f64) -> R<(f64, f64)> {
+    let (o, c) = (x.o, x.c);
+    let from_s = non_negative(o, &x.f("from_s"), c.from_s.unwrap_or(0.0))?;
+    let to_s = non_negative(o, &x.f("to_s"), c.to_s.unwrap_or(duration_s))?;
     if to_s > duration_s + TIME_EPS_S {
         return Err(o.refused(
-            o.present(&f("to_s")),
+            o.present(&x.f("to_s")),
             format!("the window ends at t = {to_s} s, after the protocol's end at {duration_s} s"),
         ));
     }
     if from_s >= to_s {
-        let path = if c.from_s.is_some() { f("from_s") } else { f("to_s") };
+        let path = if c.from_s.is_some() { x.f("from_s") } else { x.f("to_s") };
         return Err(
             o.refused(&path, format!("the window is empty: from_s = {from_s} s must be < to_s = {to_s} s"))
         );
     }
-    Ok(Check { name: c.name.clone(), from_s, to_s, kind })
+    Ok((from_s, to_s))
 }

@@ -8,7 +8,7 @@ use msgs::spacegrains_msgs::ProtocolEvent;
 
 use crate::bus::Fanout;
 use crate::instrument::drive::DriveCommand;
-use crate::instrument::twin::Instrument;
+use crate::instrument::Instrument;
 use crate::protocol::{Protocol, ScheduledCommand};
 use crate::record::ProtocolEventOut;
 

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 
-use crate::instrument::twin::{Output, OutputSink};
+use crate::instrument::{Output, OutputSink};
 use crate::protocol::Observation;
 
 /// Forwards every output to `inner` and keeps each science sample as an [`Observation`].

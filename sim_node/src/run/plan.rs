@@ -10,7 +10,7 @@ use msgs::catalogue::{Catalogue, Direction, TopicKey};
 use crate::bus::Pace;
 use crate::instrument::camera::CameraConfig;
 use crate::instrument::gravity::GravityProfile;
-use crate::instrument::twin::InstrumentConfig;
+use crate::instrument::InstrumentConfig;
 use crate::protocol::Protocol;
 
 /// What the command line may change of a protocol's run (`None`: the protocol's own, or the

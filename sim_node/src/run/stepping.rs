@@ -7,7 +7,7 @@ use super::command::{apply_scheduled, RefusedCommand};
 use super::observe::Observing;
 use super::plan::RunPlan;
 use crate::bus::{service_commands, Fanout, Pace, Pacer, PacingState, BUS_CHUNK_S};
-use crate::instrument::twin::Instrument;
+use crate::instrument::Instrument;
 use crate::protocol::Observation;
 
 /// What the caller sees of a run while it goes, and how it asks it to stop.

@@ -12,10 +12,10 @@ use serde::{Deserialize, Serialize};
 
 use super::StudyError;
 use granular::diagnostics::{
-    caging_summary, compartment_counts, local_packing_fractions, mark_cluster, median, ClusterConfig,
-    PerGrain, PistonCell, RegimeConfig, RigidBox, PHI_CAGE,
+    caging_summary, compartment_counts, local_packing_fractions, mark_cluster, median, CellExtent,
+    ClusterConfig, PerGrain, PistonCell, RegimeConfig, RigidBox, ZRange, PHI_CAGE,
 };
-use granular::{build_engine, CellPreset, ContactTable, EngineKind, Fidelity, SimConfig};
+use granular::{build_engine, CellConfig, CellPreset, ContactTable, Engine, EngineKind, Fidelity, SimConfig};
 
 /// Single-core speed of the soft-sphere engine used for cost estimates (particle-steps/s,
 /// release build; README's measured figure).
@@ -321,18 +321,127 @@ impl RunSetup {
                 return Err(StudyError::invalid("max_run_wall_s", w, "must be > 0"));
             }
         }
-        let started = Instant::now();
+        let deadline = Deadline { started: Instant::now(), max_wall_s };
         let cfg = self.sim_config()?;
         let radius_m = self.radius_m();
         let packing_fraction = self.n as f64 * 4.0 / 3.0 * std::f64::consts::PI * radius_m.powi(3)
             / cfg.cell.reference_volume_m3();
         let f_hz = cfg.cell.frequency_hz;
-        let half_period_s = 0.5 / f_hz;
         let stats_from_s = self.stats_from_s.unwrap_or(0.5 * self.duration_s);
         let cell = cfg.cell.clone();
         let mut engine = build_engine(self.engine, cfg)?;
         let dt = engine.dt_s();
-        let falcon = matches!(self.cell, CellKind::Falcon);
+        let geometry = Geometry::new(&cell, matches!(self.cell, CellKind::Falcon))?;
+        let sums = self.sample(engine.as_mut(), &geometry, f_hz, stats_from_s, &deadline)?;
+        if sums.samples == 0 {
+            return Err(StudyError::invalid("stats_from_s", stats_from_s, "leaves no half-period sample"));
+        }
+        let s = sums.samples as f64;
+        let extent = geometry.extent_at(0.0, f_hz)?;
+        let rep = granular::diagnostics::classify_regime(
+            &sums.pooled,
+            geometry.ks_zone(),
+            &extent,
+            &RegimeConfig::default(),
+        )?;
+        let speeds: f64 = engine.grains().vel.iter().map(|v| v.norm()).sum::<f64>() / self.n.max(1) as f64;
+        Ok(RunObservables {
+            n: self.n,
+            radius_m,
+            packing_fraction,
+            regime: rep.regime.numeral().to_string(),
+            t_z: rep.t_z.statistic,
+            t_xy: rep.t_xy.statistic,
+            ks_threshold: rep.t_z.threshold,
+            ks_classes: rep.t_z.classes,
+            central_density_ratio: rep.central_density_ratio,
+            cluster_fraction: sums.cluster_fraction / s,
+            cluster_packing_fraction: sums.cluster_packing_fraction / s,
+            caged_fraction: sums.caged_fraction / s,
+            median_z_m: sums.median_z_m / s,
+            thickness_m: sums.thickness_m / s,
+            compartment_fractions: compartment_fractions(&sums.last),
+            mean_speed_m_s: speeds,
+            samples: sums.samples,
+            dt_s: dt,
+            steps: engine.step_index(),
+            wall_s: deadline.started.elapsed().as_secs_f64(),
+            engine: self.engine,
+            events: engine.events_processed(),
+        })
+    }
+
+    /// Runs `engine` to the end, taking a sample at every half period from `stats_from_s`.
+    fn sample(
+        &self,
+        engine: &mut dyn Engine,
+        geometry: &Geometry,
+        f_hz: f64,
+        stats_from_s: f64,
+        deadline: &Deadline,
+    ) -> Result<SampleSums, StudyError> {
+        let half_period_s = 0.5 / f_hz;
+        let dt = engine.dt_s();
+        let radius_m = self.radius_m();
+        let mut sums = SampleSums::default();
+        let mut k = (stats_from_s / half_period_s).ceil() as u64;
+        loop {
+            let t = k as f64 * half_period_s;
+            if t > self.duration_s + 1e-12 {
+                break;
+            }
+            let target_step = (t / dt).round() as u64;
+            let chunk = ((half_period_s / dt).round() as u64).max(1);
+            while target_step > engine.step_index() {
+                engine.run_steps((target_step - engine.step_index()).min(chunk))?;
+                deadline.check(self, engine)?;
+            }
+            let dz = engine.wall_frame().box_dz_m;
+            let pos: Vec<Vector3<f64>> =
+                engine.grains().pos.iter().map(|p| Vector3::new(p.x, p.y, p.z - dz)).collect();
+            let extent = geometry.extent_at(engine.time_s(), f_hz)?;
+            sums.add(pos, radius_m, &extent)?;
+            k += 1;
+        }
+        Ok(sums)
+    }
+}
+
+/// When a run started and how long it may take on the wall clock (s), if limited.
+struct Deadline {
+    started: Instant,
+    max_wall_s: Option<f64>,
+}
+
+impl Deadline {
+    /// [`StudyError::TooSlow`] (how far `engine` got, how fast) once past the limit.
+    fn check(&self, setup: &RunSetup, engine: &dyn Engine) -> Result<(), StudyError> {
+        let wall_s = self.started.elapsed().as_secs_f64();
+        match self.max_wall_s.filter(|&l| wall_s > l) {
+            Some(limit) => Err(StudyError::TooSlow {
+                engine: setup.engine.name().into(),
+                n: setup.n,
+                t_s: engine.time_s(),
+                duration_s: setup.duration_s,
+                wall_s,
+                limit_s: limit,
+                events: engine.events_processed(),
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The cell as the diagnostics see it: the rigid box (Falcon) or the piston cell.
+struct Geometry {
+    rigid: RigidBox,
+    piston: Option<PistonCell>,
+}
+
+impl Geometry {
+    /// The rigid box of `cell` (always, as its checks apply to every cell), and its piston
+    /// cell unless `falcon`.
+    fn new(cell: &CellConfig, falcon: bool) -> Result<Self, StudyError> {
         let rigid = RigidBox::new(cell.width_x_m, cell.bottom.amplitude_m)?;
         let piston = if falcon {
             None
@@ -345,100 +454,74 @@ impl RunSetup {
                 cell.top.amplitude_m,
             )?)
         };
-        let mut pooled: Vec<Vector3<f64>> = Vec::new();
-        let (mut cl_frac, mut cl_phi, mut caged, mut med_z, mut thick) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut samples = 0usize;
-        let mut last: Vec<Vector3<f64>> = Vec::new();
-        let mut k = (stats_from_s / half_period_s).ceil() as u64;
-        loop {
-            let t = k as f64 * half_period_s;
-            if t > self.duration_s + 1e-12 {
-                break;
-            }
-            let target_step = (t / dt).round() as u64;
-            let chunk = ((half_period_s / dt).round() as u64).max(1);
-            while target_step > engine.step_index() {
-                engine.run_steps((target_step - engine.step_index()).min(chunk))?;
-                let wall_s = started.elapsed().as_secs_f64();
-                if let Some(limit) = max_wall_s.filter(|&l| wall_s > l) {
-                    return Err(StudyError::TooSlow {
-                        engine: self.engine.name().into(),
-                        n: self.n,
-                        t_s: engine.time_s(),
-                        duration_s: self.duration_s,
-                        wall_s,
-                        limit_s: limit,
-                        events: engine.events_processed(),
-                    });
-                }
-            }
-            let dz = engine.wall_frame().box_dz_m;
-            let pos: Vec<Vector3<f64>> =
-                engine.grains().pos.iter().map(|p| Vector3::new(p.x, p.y, p.z - dz)).collect();
-            let extent = match &piston {
-                Some(p) => p.extent_at(engine.time_s(), f_hz)?,
-                None => rigid.extent(),
-            };
-            let marking = mark_cluster(&pos, PerGrain::Same(radius_m), &ClusterConfig::default())?;
-            let phi = local_packing_fractions(&pos, PerGrain::Same(radius_m), Some(&extent))?;
-            cl_frac += marking.fraction();
-            let in_cl: Vec<f64> =
-                phi.iter().zip(&marking.in_cluster).filter(|(_, &c)| c).map(|(&p, _)| p).collect();
-            cl_phi += if in_cl.is_empty() { 0.0 } else { in_cl.iter().sum::<f64>() / in_cl.len() as f64 };
-            let cs = caging_summary(&phi);
-            caged += cs.caged as f64 / pos.len().max(1) as f64;
-            let z: Vec<f64> = pos.iter().map(|p| p.z).collect();
-            med_z += median(&z).unwrap_or(0.0);
-            let mut zc: Vec<f64> =
-                pos.iter().zip(&phi).filter(|(_, &f)| f > PHI_CAGE).map(|(p, _)| p.z).collect();
-            zc.sort_by(f64::total_cmp);
-            if zc.len() >= 10 {
-                let lo = zc[zc.len() / 20];
-                let hi = zc[zc.len() - 1 - zc.len() / 20];
-                thick += hi - lo;
-            }
-            pooled.extend_from_slice(&pos);
-            last = pos;
-            samples += 1;
-            k += 1;
-        }
-        if samples == 0 {
-            return Err(StudyError::invalid("stats_from_s", stats_from_s, "leaves no half-period sample"));
-        }
-        let s = samples as f64;
-        let (zone, extent) = match &piston {
-            Some(p) => (p.constraint_free_zone(), p.extent_at(0.0, f_hz)?),
-            None => (rigid.ks_zone(), rigid.extent()),
-        };
-        let rep = granular::diagnostics::classify_regime(&pooled, zone, &extent, &RegimeConfig::default())?;
-        let counts = compartment_counts(&last);
-        let total = counts.iter().sum::<usize>().max(1) as f64;
-        let mut fr = counts.map(|c| c as f64 / total);
-        fr.sort_by(|a, b| b.total_cmp(a));
-        let speeds: f64 = engine.grains().vel.iter().map(|v| v.norm()).sum::<f64>() / self.n.max(1) as f64;
-        Ok(RunObservables {
-            n: self.n,
-            radius_m,
-            packing_fraction,
-            regime: rep.regime.numeral().to_string(),
-            t_z: rep.t_z.statistic,
-            t_xy: rep.t_xy.statistic,
-            ks_threshold: rep.t_z.threshold,
-            ks_classes: rep.t_z.classes,
-            central_density_ratio: rep.central_density_ratio,
-            cluster_fraction: cl_frac / s,
-            cluster_packing_fraction: cl_phi / s,
-            caged_fraction: caged / s,
-            median_z_m: med_z / s,
-            thickness_m: thick / s,
-            compartment_fractions: fr,
-            mean_speed_m_s: speeds,
-            samples,
-            dt_s: dt,
-            steps: engine.step_index(),
-            wall_s: started.elapsed().as_secs_f64(),
-            engine: self.engine,
-            events: engine.events_processed(),
+        Ok(Geometry { rigid, piston })
+    }
+
+    /// The space the grains can be in at time `t_s` of a drive at `f_hz`.
+    fn extent_at(&self, t_s: f64, f_hz: f64) -> Result<CellExtent, StudyError> {
+        Ok(match &self.piston {
+            Some(p) => p.extent_at(t_s, f_hz)?,
+            None => self.rigid.extent(),
         })
     }
+
+    /// The z range the KS test of the regime looks at.
+    fn ks_zone(&self) -> ZRange {
+        match &self.piston {
+            Some(p) => p.constraint_free_zone(),
+            None => self.rigid.ks_zone(),
+        }
+    }
+}
+
+/// Sums over the half-period samples of what [`RunObservables`] reports as means, the pooled
+/// positions and the last sample's.
+#[derive(Default)]
+struct SampleSums {
+    pooled: Vec<Vector3<f64>>,
+    last: Vec<Vector3<f64>>,
+    cluster_fraction: f64,
+    cluster_packing_fraction: f64,
+    caged_fraction: f64,
+    median_z_m: f64,
+    thickness_m: f64,
+    samples: usize,
+}
+
+impl SampleSums {
+    /// Adds one sample: grain positions `pos` (m, cell frame) of radius `radius_m` in `extent`.
+    fn add(&mut self, pos: Vec<Vector3<f64>>, radius_m: f64, extent: &CellExtent) -> Result<(), StudyError> {
+        let marking = mark_cluster(&pos, PerGrain::Same(radius_m), &ClusterConfig::default())?;
+        let phi = local_packing_fractions(&pos, PerGrain::Same(radius_m), Some(extent))?;
+        self.cluster_fraction += marking.fraction();
+        let in_cl: Vec<f64> =
+            phi.iter().zip(&marking.in_cluster).filter(|(_, &c)| c).map(|(&p, _)| p).collect();
+        self.cluster_packing_fraction +=
+            if in_cl.is_empty() { 0.0 } else { in_cl.iter().sum::<f64>() / in_cl.len() as f64 };
+        let cs = caging_summary(&phi);
+        self.caged_fraction += cs.caged as f64 / pos.len().max(1) as f64;
+        let z: Vec<f64> = pos.iter().map(|p| p.z).collect();
+        self.median_z_m += median(&z).unwrap_or(0.0);
+        let mut zc: Vec<f64> =
+            pos.iter().zip(&phi).filter(|(_, &f)| f > PHI_CAGE).map(|(p, _)| p.z).collect();
+        zc.sort_by(f64::total_cmp);
+        if zc.len() >= 10 {
+            let lo = zc[zc.len() / 20];
+            let hi = zc[zc.len() - 1 - zc.len() / 20];
+            self.thickness_m += hi - lo;
+        }
+        self.pooled.extend_from_slice(&pos);
+        self.last = pos;
+        self.samples += 1;
+        Ok(())
+    }
+}
+
+/// Compartment fillings n_i/N of the grains at `pos`, largest first.
+fn compartment_fractions(pos: &[Vector3<f64>]) -> [f64; 4] {
+    let counts = compartment_counts(pos);
+    let total = counts.iter().sum::<usize>().max(1) as f64;
+    let mut fr = counts.map(|c| c as f64 / total);
+    fr.sort_by(|a, b| b.total_cmp(a));
+    fr
 }

@@ -30,11 +30,23 @@ pub fn write_report(
     command: &str,
     context: &str,
 ) -> Result<(), StudyError> {
+    // Every `let _ = writeln!(s, …)` in this file writes to a `String`, which cannot fail.
     let mut s = String::new();
-    let pass = results.iter().filter(|r| r.status == CaseStatus::Pass).count();
-    let fail = results.iter().filter(|r| r.status == CaseStatus::Fail).count();
-    let not_run = results.iter().filter(|r| r.status == CaseStatus::NotRun).count();
-    let error = results.iter().filter(|r| r.status == CaseStatus::Error).count();
+    write_preamble(&mut s, results, command, context);
+    write_table(&mut s, results);
+    write_figures(&mut s, figures, figure_note);
+    let _ = writeln!(s, "## Cases\n");
+    for r in results {
+        write_case(&mut s, r);
+    }
+    write_atomic(&dir.join("report.md"), s.as_bytes())
+}
+
+/// The title, what the engines and fidelities mean, and the pass/fail/error/not-run counts.
+fn write_preamble(s: &mut String, results: &[CaseResult], command: &str, context: &str) {
+    let count = |status: CaseStatus| results.iter().filter(|r| r.status == status).count();
+    let (pass, fail) = (count(CaseStatus::Pass), count(CaseStatus::Fail));
+    let (not_run, error) = (count(CaseStatus::NotRun), count(CaseStatus::Error));
     let _ = writeln!(s, "# Validation against the thesis\n");
     let _ = writeln!(
         s,
@@ -51,67 +63,81 @@ pub fn write_report(
         "**{pass} pass, {fail} fail, {error} error, {not_run} not run** (of {}).\n",
         results.len()
     );
+}
+
+/// The results table: one row per check, or one row for a case that has no checks.
+fn write_table(s: &mut String, results: &[CaseResult]) {
     let _ = writeln!(
         s,
         "| target | case | quantity | measured | thesis | tolerance | result | engine | fidelity | run time |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for r in results {
-        let fid = r.measurement.as_ref().map(|m| m.fidelity.as_str()).unwrap_or("–");
         match r.status {
-            CaseStatus::NotRun | CaseStatus::Error if r.checks.is_empty() => {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | – | – | – | – | **{}**: {} | {} | – | {} |",
-                    r.target,
-                    r.id,
-                    r.status.word(),
-                    r.reason.clone().unwrap_or_default().replace('|', "/"),
-                    engine_name(r),
-                    if r.status == CaseStatus::Error { format!("{:.1} s", r.wall_s) } else { "–".into() }
-                );
-            }
-            _ => {
-                for (i, c) in r.checks.iter().enumerate() {
-                    let unit = if c.unit.is_empty() { String::new() } else { format!(" {}", c.unit) };
-                    let (id, eng, fid_cell, time) = if i == 0 {
-                        (
-                            r.id.as_str(),
-                            format!("{}{}", engine_name(r), older_k(r)),
-                            fid,
-                            format!("{:.1} s", run_time_s(r)),
-                        )
-                    } else {
-                        ("", String::new(), "", String::new())
-                    };
-                    let _ = writeln!(
-                        s,
-                        "| {} | {} | `{}` | {}{} | {}{} | {} | {} | {} | {} | {} |",
-                        if i == 0 { r.target.to_string() } else { String::new() },
-                        id,
-                        c.quantity,
-                        c.measured,
-                        unit,
-                        c.thesis,
-                        unit,
-                        c.tolerance,
-                        if c.pass { "pass" } else { "**FAIL**" },
-                        eng,
-                        fid_cell,
-                        time
-                    );
-                }
-                if r.status == CaseStatus::Error {
-                    let _ = writeln!(
-                        s,
-                        "|  |  | – | – | – | – | **ERROR**: {} |  |  |  |",
-                        r.reason.clone().unwrap_or_default().replace('|', "/")
-                    );
-                }
-            }
+            CaseStatus::NotRun | CaseStatus::Error if r.checks.is_empty() => write_unchecked_row(s, r),
+            _ => write_check_rows(s, r),
         }
     }
     let _ = writeln!(s);
+}
+
+/// The one table row of a case that was not run or failed before any check.
+fn write_unchecked_row(s: &mut String, r: &CaseResult) {
+    let _ = writeln!(
+        s,
+        "| {} | {} | – | – | – | – | **{}**: {} | {} | – | {} |",
+        r.target,
+        r.id,
+        r.status.word(),
+        r.reason.clone().unwrap_or_default().replace('|', "/"),
+        engine_name(r),
+        if r.status == CaseStatus::Error { format!("{:.1} s", r.wall_s) } else { "–".into() }
+    );
+}
+
+/// A case's table rows, one per check (the case's own cells on the first), then its error.
+fn write_check_rows(s: &mut String, r: &CaseResult) {
+    let fid = r.measurement.as_ref().map(|m| m.fidelity.as_str()).unwrap_or("–");
+    for (i, c) in r.checks.iter().enumerate() {
+        let unit = if c.unit.is_empty() { String::new() } else { format!(" {}", c.unit) };
+        let (id, eng, fid_cell, time) = if i == 0 {
+            (
+                r.id.as_str(),
+                format!("{}{}", engine_name(r), older_k(r)),
+                fid,
+                format!("{:.1} s", run_time_s(r)),
+            )
+        } else {
+            ("", String::new(), "", String::new())
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | `{}` | {}{} | {}{} | {} | {} | {} | {} | {} |",
+            if i == 0 { r.target.to_string() } else { String::new() },
+            id,
+            c.quantity,
+            c.measured,
+            unit,
+            c.thesis,
+            unit,
+            c.tolerance,
+            if c.pass { "pass" } else { "**FAIL**" },
+            eng,
+            fid_cell,
+            time
+        );
+    }
+    if r.status == CaseStatus::Error {
+        let _ = writeln!(
+            s,
+            "|  |  | – | – | – | – | **ERROR**: {} |  |  |  |",
+            r.reason.clone().unwrap_or_default().replace('|', "/")
+        );
+    }
+}
+
+/// The `## Figures` section (when there are figures), then the note on figures, if any.
+fn write_figures(s: &mut String, figures: &[FigureRef], figure_note: Option<&str>) {
     if !figures.is_empty() {
         let _ = writeln!(s, "## Figures\n");
         for (file, caption) in figures {
@@ -121,39 +147,38 @@ pub fn write_report(
     if let Some(note) = figure_note {
         let _ = writeln!(s, "{note}\n");
     }
-    let _ = writeln!(s, "## Cases\n");
-    for r in results {
-        let _ = writeln!(s, "### Target {} — {} (`{}`): {}\n", r.target, r.title, r.id, r.status.word());
-        let _ = writeln!(s, "Source: {}.", r.source);
-        let _ = writeln!(s, "Engine: {}.", engine_name(r));
-        if r.ks_classes != granular::diagnostics::CALIBRATED_CLASSES && r.measurement.is_some() {
-            let _ = writeln!(
-                s,
-                "Run with k = {} KS classes, before k was calibrated to {} (docs/decisions/0009-ks-classes.md): \
-                 its regime labels are the old test's; its checks do not use the regime.",
-                r.ks_classes,
-                granular::diagnostics::CALIBRATED_CLASSES
-            );
-        }
-        if let Some(d) = &r.deviations {
-            let _ = writeln!(s, "Departures from the thesis's setup: {d}");
-        }
-        let _ = writeln!(s, "Estimated cost: {} of one core.", human_duration(r.estimated_core_s));
-        if let Some(reason) = &r.reason {
-            let _ =
-                writeln!(s, "{}: {reason}.", if r.status == CaseStatus::Error { "Error" } else { "Not run" });
-        }
-        if let Some(m) = &r.measurement {
-            let _ = writeln!(
-                s,
-                "Particle-steps: {:.3e}; simulation wall time {:.1} s (this invocation: {:.1} s).\n",
-                m.particle_steps, m.run_wall_s, r.wall_s
-            );
-            for n in &m.notes {
-                let _ = writeln!(s, "- {n}");
-            }
-        }
-        let _ = writeln!(s);
+}
+
+/// One case's section: source, engine, departures, cost, reason, measurement and notes.
+fn write_case(s: &mut String, r: &CaseResult) {
+    let _ = writeln!(s, "### Target {} — {} (`{}`): {}\n", r.target, r.title, r.id, r.status.word());
+    let _ = writeln!(s, "Source: {}.", r.source);
+    let _ = writeln!(s, "Engine: {}.", engine_name(r));
+    if r.ks_classes != granular::diagnostics::CALIBRATED_CLASSES && r.measurement.is_some() {
+        let _ = writeln!(
+            s,
+            "Run with k = {} KS classes, before k was calibrated to {} (docs/decisions/0009-ks-classes.md): \
+             its regime labels are the old test's; its checks do not use the regime.",
+            r.ks_classes,
+            granular::diagnostics::CALIBRATED_CLASSES
+        );
     }
-    write_atomic(&dir.join("report.md"), s.as_bytes())
+    if let Some(d) = &r.deviations {
+        let _ = writeln!(s, "Departures from the thesis's setup: {d}");
+    }
+    let _ = writeln!(s, "Estimated cost: {} of one core.", human_duration(r.estimated_core_s));
+    if let Some(reason) = &r.reason {
+        let _ = writeln!(s, "{}: {reason}.", if r.status == CaseStatus::Error { "Error" } else { "Not run" });
+    }
+    if let Some(m) = &r.measurement {
+        let _ = writeln!(
+            s,
+            "Particle-steps: {:.3e}; simulation wall time {:.1} s (this invocation: {:.1} s).\n",
+            m.particle_steps, m.run_wall_s, r.wall_s
+        );
+        for n in &m.notes {
+            let _ = writeln!(s, "- {n}");
+        }
+    }
+    let _ = writeln!(s);
 }

@@ -1,6 +1,7 @@
 //! Shared harness of the end-to-end bus tests (`dds_interop.rs`, `zenoh_interop.rs`): each test
-//! re-runs itself inside `scripts/netns.sh` (a loopback-only network namespace), drives the real
-//! `sim_node` binary and reads what it recorded.
+//! re-runs itself inside `scripts/ci/netns.sh` (a loopback-only network namespace,
+//! `testkit::netns`), drives the real `sim_node` binary and reads what it recorded. The
+//! repository root, the venv, the namespace, temp dirs and MCAP counts come from `testkit`.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
@@ -8,70 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use testkit::recording::message_counts;
+
 /// The `sim_node` binary under test.
 pub const SIM_NODE: &str = env!("CARGO_BIN_EXE_sim_node");
-/// Set in the environment of the test process re-run inside the namespace.
-pub const MARK: &str = "SPACEGRAINS_IN_NETNS";
-
-/// The repository root.
-pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-/// Network interfaces this process sees (`/proc/self/net/dev` is per network namespace).
-pub fn interfaces() -> Vec<String> {
-    let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap();
-    dev.lines().skip(2).filter_map(|l| l.split(':').next()).map(|s| s.trim().to_string()).collect()
-}
-
-/// Outside the namespace: prepares the Python venv (in the host namespace: it may download the
-/// pinned packages; `imports` is what the test's client needs), runs this very test again
-/// through `scripts/netns.sh` and returns false (the caller returns). Inside: checks that only
-/// `lo` exists and returns true.
-pub fn in_netns(test: &str, imports: &str) -> bool {
-    if std::env::var_os(MARK).is_some() {
-        assert_eq!(interfaces(), vec!["lo".to_string()], "not in a loopback-only network namespace");
-        return true;
-    }
-    venv_python(imports);
-    let exe = std::env::current_exe().unwrap();
-    let status = Command::new(repo_root().join("scripts/netns.sh"))
-        .arg("env")
-        .arg(format!("{MARK}=1"))
-        .arg(exe)
-        // --include-ignored: an ignored test asked for by name runs inside too.
-        .args([test, "--exact", "--nocapture", "--test-threads=1", "--include-ignored"])
-        .status()
-        .expect("running scripts/netns.sh");
-    assert!(status.success(), "{test} inside scripts/netns.sh: {status:?}");
-    false
-}
-
-/// A fresh directory under the cargo target's temp dir.
-pub fn temp_dir(suite: &str, tag: &str) -> PathBuf {
-    let dir =
-        Path::new(env!("CARGO_TARGET_TMPDIR")).join(suite).join(format!("{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// `.venv/bin/python` able to run `import {imports}` (runs scripts/setup-python.sh if not, which
-/// only works outside the namespace).
-pub fn venv_python(imports: &str) -> PathBuf {
-    let root = repo_root();
-    let python = root.join(".venv/bin/python");
-    let ok = |p: &Path| {
-        Command::new(p).args(["-c", &format!("import {imports}")]).output().is_ok_and(|o| o.status.success())
-    };
-    if !ok(&python) {
-        assert!(std::env::var_os(MARK).is_none(), "no usable .venv inside the namespace");
-        let o = Command::new("bash").arg(root.join("scripts/setup-python.sh")).output().unwrap();
-        assert!(o.status.success(), "setup-python.sh: {}", String::from_utf8_lossy(&o.stderr));
-        assert!(ok(&python), "{} cannot import {imports}", python.display());
-    }
-    python
-}
 
 /// Waits for `child`, killing it and failing the test after `limit`.
 pub fn wait_timeout(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
@@ -107,14 +48,6 @@ pub fn report(out: &Path, stem: &str) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
-/// Messages per topic, from an MCAP file's summary statistics.
-pub fn mcap_counts(path: &Path) -> BTreeMap<String, u64> {
-    let bytes = std::fs::read(path).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("the recording has a summary");
-    let stats = summary.stats.expect("the summary has statistics");
-    stats.channel_message_counts.iter().map(|(id, n)| (summary.channels[id].topic.clone(), *n)).collect()
-}
-
 /// Telemetry: everything the twin publishes on its own schedule (not the command echo).
 pub fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
     counts
@@ -130,12 +63,11 @@ pub fn telemetry(counts: &BTreeMap<String, u64>) -> BTreeMap<String, u64> {
 /// (`peer_zero` are the peer's counters that must be 0), the flood ran at its rate (within
 /// 5 %), the twin took every command (`transport`'s counters in its report), ran its 20 s to
 /// the end, recorded every command and ack, and its telemetry is the run without a bus,
-/// message for message. `suite` names the temp dir of that reference run.
+/// message for message.
 #[allow(clippy::too_many_arguments)]
 pub fn check_full_flood(
     py: &Output,
     sim_status: ExitStatus,
-    suite: &str,
     proto: &Path,
     out_bus: &Path,
     transport: &str,
@@ -177,12 +109,12 @@ pub fn check_full_flood(
     assert_eq!(pacing["commands_rejected"], n / 10 + 4 + 1 + 1);
     assert!((rep["simulated_s"].as_f64().unwrap() - 20.0).abs() < 1e-6, "the twin ran to the end");
 
-    let bus_counts = mcap_counts(&out_bus.join("bus-flood.mcap"));
+    let bus_counts = message_counts(out_bus.join("bus-flood.mcap"));
     assert_eq!(bus_counts["/spacegrains/drive/command"], on_bus - 1, "all but the malformed one");
-    let out_ref = temp_dir(suite, "flood-ref");
+    let out_ref = testkit::temp_dir!("flood-ref");
     let st = sim_node(proto, &out_ref, &[]).stdout(Stdio::null()).status().unwrap();
     assert!(st.success());
-    let ref_counts = mcap_counts(&out_ref.join("bus-flood.mcap"));
+    let ref_counts = message_counts(out_ref.join("bus-flood.mcap"));
     assert_eq!(bus_counts["/spacegrains/drive/ack"], on_bus + ref_counts["/spacegrains/drive/ack"]);
     assert_eq!(telemetry(&bus_counts), telemetry(&ref_counts));
     let total: u64 = telemetry(&bus_counts).values().sum();

@@ -10,8 +10,8 @@ use nalgebra::Vector3;
 /// The thesis's simple granular temperature T = ½ m ⟨|v|⟩² (J), ⟨|v|⟩ the mean
 /// speed, for a mono-disperse system of grains of mass `mass_kg`
 /// (PHYSICS.md §4.8, eq 1.4). `None` if there is no finite velocity.
-pub fn granular_temperature_thesis_j(velocities_m_s: &[Vector3<f64>], mass_kg: f64) -> Option<f64> {
-    let speeds: Vec<f64> = velocities_m_s.iter().map(|v| v.norm()).filter(|s| s.is_finite()).collect();
+pub fn granular_temperature_thesis_j(velocities_mps: &[Vector3<f64>], mass_kg: f64) -> Option<f64> {
+    let speeds: Vec<f64> = velocities_mps.iter().map(|v| v.norm()).filter(|s| s.is_finite()).collect();
     if speeds.is_empty() {
         return None;
     }
@@ -54,15 +54,15 @@ impl KineticTemperature {
 /// a non-finite velocity are left out. Errors on length mismatch or if no
 /// grain remains.
 pub fn kinetic_temperature_j(
-    velocities_m_s: &[Vector3<f64>],
+    velocities_mps: &[Vector3<f64>],
     masses_kg: PerGrain<'_>,
 ) -> Result<KineticTemperature, DiagnosticsError> {
-    masses_kg.check_len("masses_kg", velocities_m_s.len())?;
+    masses_kg.check_len("masses_kg", velocities_mps.len())?;
     let mut n = 0_usize;
     let mut m_sum = 0.0;
     let mut p = Vector3::zeros();
     let mut second = [0.0; 3];
-    for (i, v) in velocities_m_s.iter().enumerate() {
+    for (i, v) in velocities_mps.iter().enumerate() {
         if !v.iter().all(|c| c.is_finite()) {
             continue;
         }
@@ -117,19 +117,19 @@ impl KineticEnergy {
 /// Non-finite grains are skipped. An empty system gives zeros; mismatched
 /// lengths are an error.
 pub fn kinetic_energy_j(
-    velocities_m_s: &[Vector3<f64>],
+    velocities_mps: &[Vector3<f64>],
     angular_velocities_rad_s: Option<&[Vector3<f64>]>,
     masses_kg: PerGrain<'_>,
     radii_m: PerGrain<'_>,
 ) -> Result<KineticEnergy, DiagnosticsError> {
-    let n = velocities_m_s.len();
+    let n = velocities_mps.len();
     masses_kg.check_len("masses_kg", n)?;
     radii_m.check_len("radii_m", n)?;
     if let Some(w) = angular_velocities_rad_s {
         super::require_same_len("angular_velocities_rad_s", w.len(), n)?;
     }
     let mut e = KineticEnergy { translational_j: 0.0, rotational_j: 0.0, n: 0 };
-    for (i, v) in velocities_m_s.iter().enumerate() {
+    for (i, v) in velocities_mps.iter().enumerate() {
         let w = angular_velocities_rad_s.and_then(|w| w.get(i)).copied().unwrap_or_else(Vector3::zeros);
         if !(v.iter().chain(w.iter()).all(|c| c.is_finite())) {
             continue;
@@ -224,15 +224,15 @@ impl Histogram {
     }
 
     /// Add one velocity component of every grain.
-    pub fn add_components(&mut self, velocities_m_s: &[Vector3<f64>], axis: Axis) {
-        for v in velocities_m_s {
+    pub fn add_components(&mut self, velocities_mps: &[Vector3<f64>], axis: Axis) {
+        for v in velocities_mps {
             self.add(v[axis.index()]);
         }
     }
 
     /// Add the speed |v| of every grain.
-    pub fn add_speeds(&mut self, velocities_m_s: &[Vector3<f64>]) {
-        for v in velocities_m_s {
+    pub fn add_speeds(&mut self, velocities_mps: &[Vector3<f64>]) {
+        for v in velocities_mps {
             self.add(v.norm());
         }
     }
@@ -298,15 +298,15 @@ pub enum SpeedClass {
 }
 
 impl SpeedClass {
-    /// Class of a grain with vertical velocity `v_z_m_s` for piston speed
-    /// Aω = `piston_speed_m_s`. `None` for a non-finite v_z or a non-positive
+    /// Class of a grain with vertical velocity `v_z_mps` for piston speed
+    /// Aω = `piston_speed_mps`. `None` for a non-finite v_z or a non-positive
     /// piston speed.
-    pub fn classify(v_z_m_s: f64, piston_speed_m_s: f64) -> Option<Self> {
-        let valid_speed = piston_speed_m_s.is_finite() && piston_speed_m_s > 0.0;
-        if !v_z_m_s.is_finite() || !valid_speed {
+    pub fn classify(v_z_mps: f64, piston_speed_mps: f64) -> Option<Self> {
+        let valid_speed = piston_speed_mps.is_finite() && piston_speed_mps > 0.0;
+        if !v_z_mps.is_finite() || !valid_speed {
             return None;
         }
-        let u = v_z_m_s.abs() / piston_speed_m_s;
+        let u = v_z_mps.abs() / piston_speed_mps;
         Some(if u < 1.0 {
             SpeedClass::Slow
         } else if u < 2.0 {
@@ -337,10 +337,10 @@ impl SpeedClass {
 
 /// Grains per [`SpeedClass`] (slow, medium, fast) for piston speed Aω
 /// (PHYSICS.md §4.7). Grains that cannot be classified are not counted.
-pub fn speed_class_counts(velocities_m_s: &[Vector3<f64>], piston_speed_m_s: f64) -> [usize; 3] {
+pub fn speed_class_counts(velocities_mps: &[Vector3<f64>], piston_speed_mps: f64) -> [usize; 3] {
     let mut c = [0; 3];
-    for v in velocities_m_s {
-        if let Some(s) = SpeedClass::classify(v.z, piston_speed_m_s) {
+    for v in velocities_mps {
+        if let Some(s) = SpeedClass::classify(v.z, piston_speed_mps) {
             c[s.index()] += 1;
         }
     }

@@ -87,13 +87,13 @@ impl HaffCooling {
     }
 
     /// ⟨v(t)⟩ = v_0/(1 + t/τ_H) (m/s) (eq 1.8).
-    pub fn mean_speed_m_s(&self, t_s: f64) -> f64 {
+    pub fn mean_speed_mps(&self, t_s: f64) -> f64 {
         self.v0_m_s / (1.0 + t_s / self.tau_h_s)
     }
 
     /// Inhomogeneous form ⟨v⟩ = v_0/[1 + τ_H⁻¹ ∫_0^t f dt′] given the integral
     /// of the density factor f(t) = n_V(t)/n_V (s) (eq 1.9).
-    pub fn mean_speed_inhomogeneous_m_s(&self, density_factor_integral_s: f64) -> f64 {
+    pub fn mean_speed_inhomogeneous_mps(&self, density_factor_integral_s: f64) -> f64 {
         self.v0_m_s / (1.0 + density_factor_integral_s / self.tau_h_s)
     }
 
@@ -600,17 +600,17 @@ mod tests {
         let expected = 2.0 / (v0 * 0.19 * nv * PI * 1e-6);
         assert!(rel(h.tau_h_s(), expected) < 1e-12);
         assert!(rel(h.tau_h_s(), 0.4799) < 1e-3, "{}", h.tau_h_s());
-        assert!(rel(h.mean_speed_m_s(h.tau_h_s()), v0 / 2.0) < 1e-12);
-        assert_eq!(h.mean_speed_m_s(0.0), v0);
+        assert!(rel(h.mean_speed_mps(h.tau_h_s()), v0 / 2.0) < 1e-12);
+        assert_eq!(h.mean_speed_mps(0.0), v0);
         // It solves d⟨v⟩/dt = −½(1 − ε²) n_V σ ⟨v⟩² (eq 1.7).
         let t = 0.3;
         let dt = 1e-6;
-        let dv = (h.mean_speed_m_s(t + dt) - h.mean_speed_m_s(t - dt)) / (2.0 * dt);
-        let v = h.mean_speed_m_s(t);
+        let dv = (h.mean_speed_mps(t + dt) - h.mean_speed_mps(t - dt)) / (2.0 * dt);
+        let v = h.mean_speed_mps(t);
         let rhs = -0.5 * 0.19 * nv * PI * 1e-6 * v * v;
         assert!(rel(dv, rhs) < 1e-6);
         // Uniform density factor f = 1 reduces eq 1.9 to eq 1.8.
-        assert!(rel(h.mean_speed_inhomogeneous_m_s(t), v) < 1e-15);
+        assert!(rel(h.mean_speed_inhomogeneous_mps(t), v) < 1e-15);
         assert!(rel(h.temperature_ratio(t), (v / v0).powi(2)) < 1e-12);
         assert!(HaffCooling::new(v0, 1.0, nv, 0.5e-3).is_err());
         assert!(HaffCooling::new(0.0, 0.9, nv, 0.5e-3).is_err());

@@ -16,6 +16,7 @@ use super::types::{
 };
 use super::Protocol;
 use crate::instrument::drive::MotorEnvelope;
+use crate::instrument::gravity::GravityProfile;
 use granular::model::contact::ContactTable;
 use granular::{
     BidisperseSetup, CellPreset, ConfigError, EngineKind, Fidelity, Integrator, SimConfig, WallId,
@@ -171,6 +172,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
     };
     let cfg = nominal_config(o, &cell, &material, &engine, engine.fidelity, seed)?;
     let gravity = build_gravity(o, raw.gravity)?;
+    let gravity_settings = typed_gravity(o, &gravity)?;
     let recording = build_recording(o, raw.recording.as_ref())?;
     check_rates(o, &recording, &cfg, engine.fidelity)?;
 
@@ -229,6 +231,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         material,
         engine,
         gravity,
+        gravity_settings,
         recording,
         timeline,
         checks,
@@ -400,6 +403,15 @@ fn config_error(o: &Origin, cell: &CellPreset, e: &ConfigError) -> ProtocolError
     };
     let path = o.present(&path).to_string();
     o.refused(&path, format!("{} (engine check: {} = {})", e.limit, e.field, e.value))
+}
+
+/// The `[gravity]` table as the gravity module's typed profile (its field values are checked
+/// again when the run builds it).
+fn typed_gravity(o: &Origin, table: &toml::Table) -> R<GravityProfile> {
+    toml::Value::Table(table.clone()).try_into().map_err(|e: toml::de::Error| {
+        let field = o.present("gravity");
+        o.malformed(field, e.message().trim().replace('\n', "; "))
+    })
 }
 
 fn build_gravity(o: &Origin, g: Option<toml::Table>) -> R<toml::Table> {

@@ -25,9 +25,10 @@
 //! Units: millimetres, degrees, seconds and hertz in the file; metres, radians, seconds and
 //! hertz inside, converted once in `build`.
 //!
-//! The `[gravity]` table is kept as an opaque [`toml::Table`] (with its `profile` name
-//! checked against [`GRAVITY_PROFILES`]): the gravity-profile module deserialises and
-//! validates it; [`Protocol::refusal`] gives its errors the file's line.
+//! The `[gravity]` table is read into the gravity module's typed profile
+//! ([`Protocol::gravity_settings`]) when the protocol is read; the table itself stays
+//! available ([`Protocol::gravity`]). The run builds the profile (which validates its values);
+//! [`Protocol::refusal`] gives those errors the file's line.
 
 #![warn(missing_docs)]
 
@@ -56,6 +57,7 @@ pub use types::{
 };
 
 use crate::instrument::drive::MotorEnvelope;
+use crate::instrument::gravity::GravityProfile;
 use build::Origin;
 use granular::{CellPreset, Fidelity, SimConfig};
 use spans::guess_field_at_line;
@@ -72,6 +74,7 @@ pub struct Protocol {
     material: MaterialOverrides,
     engine: EngineSettings,
     gravity: toml::Table,
+    gravity_settings: GravityProfile,
     recording: RecordingOptions,
     timeline: Vec<TimelineStep>,
     checks: Vec<Check>,
@@ -202,6 +205,10 @@ impl Protocol {
     /// The `[gravity]` table as written (SI fields; `profile = "none"` when absent).
     pub fn gravity(&self) -> &toml::Table {
         &self.gravity
+    }
+    /// The `[gravity]` table as the gravity module's typed profile.
+    pub fn gravity_settings(&self) -> &GravityProfile {
+        &self.gravity_settings
     }
     /// The gravity profile's name.
     pub fn gravity_profile(&self) -> &str {

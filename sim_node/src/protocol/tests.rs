@@ -546,3 +546,20 @@ fn engine_kind_is_read_and_checked() {
     let e = err(&text);
     assert_eq!((e.field(), e.line()), (Some("engine.kind"), Some(line_of(&text, "lammps"))), "{e}");
 }
+
+#[test]
+fn gravity_is_typed_when_the_protocol_is_read() {
+    // The ISS profile's fields as the gravity module reads them, at load time.
+    let p = parse(&minimal("[gravity]\nprofile = \"iss\"\njitter_rms_mps2 = 0.002\n")).unwrap();
+    assert!(
+        matches!(p.gravity_settings(), crate::instrument::gravity::GravityProfile::Iss(_)),
+        "{:?}",
+        p.gravity_settings()
+    );
+    // A field of the wrong type is malformed, located at the [gravity] table.
+    let text = minimal("[gravity]\nprofile = \"iss\"\njitter_rms_mps2 = \"loud\"\n");
+    let e = err(&text);
+    assert!(!e.is_refusal(), "{e}");
+    assert!(e.field().is_some_and(|f| f.starts_with("gravity")), "{e}");
+    assert!(e.to_string().contains("jitter_rms_mps2") || e.to_string().contains("invalid type"), "{e}");
+}

@@ -74,9 +74,7 @@ impl RunPlan {
             Pace::Max => EngineKind::Dem,
         });
         let config = protocol.sim_config(options.fidelity, options.seed)?;
-        let gravity: GravityProfile = toml::Value::Table(protocol.gravity().clone())
-            .try_into()
-            .map_err(|e| anyhow::anyhow!("[gravity]: {e}"))?;
+        let gravity = protocol.gravity_settings().clone();
         gravity.build(config.seed).context("[gravity]")?;
         let duration_s = options.until_s.map_or(protocol.duration_s(), |t| t.min(protocol.duration_s()));
         let instrument = instrument_config(&protocol);

@@ -154,7 +154,8 @@ pub struct RunObservables {
     /// Compartment fillings n_i/N at the last sample, largest first (§4.6).
     pub compartment_fractions: [f64; 4],
     /// Mean grain speed at the last sample (m/s).
-    pub mean_speed_m_s: f64,
+    #[serde(rename = "mean_speed_m_s")]
+    pub mean_speed_mps: f64,
     /// Samples pooled.
     pub samples: usize,
     /// Time step (s).
@@ -361,7 +362,7 @@ impl RunSetup {
             median_z_m: sums.median_z_m / s,
             thickness_m: sums.thickness_m / s,
             compartment_fractions: compartment_fractions(&sums.last),
-            mean_speed_m_s: speeds,
+            mean_speed_mps: speeds,
             samples: sums.samples,
             dt_s: dt,
             steps: engine.step_index(),

@@ -136,7 +136,7 @@ mod tests {
             median_z_m: 0.0,
             thickness_m: 0.0,
             compartment_fractions: [0.25; 4],
-            mean_speed_m_s: 0.0,
+            mean_speed_mps: 0.0,
             samples: 1,
             dt_s: 1e-6,
             steps: 0,

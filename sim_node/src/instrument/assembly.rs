@@ -15,10 +15,8 @@ use super::force_sensors::{ForceSensorConfig, ForceSensors};
 use super::output::{Output, OutputSink};
 use super::pistons::PistonStates;
 use super::schedule::Schedule;
-use super::science::ScienceStream;
-use super::streams::{
-    CameraStream, ClockStream, DiagnosticsStream, DriveStateStream, GrainsStream, GravityStream, StreamRates,
-};
+use super::science;
+use super::streams::{self, CameraStream, GravityStream, Periodic, StreamRates};
 use granular::{AccelerationField, Engine, EngineError, WallId};
 
 /// Everything the instrument model needs besides the engine.
@@ -56,13 +54,13 @@ pub struct Instrument {
     accelerometers: Accelerometers,
     force: ForceSensors,
     pistons: PistonStates,
-    clock: ClockStream,
+    clock: Periodic,
     gravity: GravityStream,
-    drive_state: DriveStateStream,
-    science: ScienceStream,
-    grains: GrainsStream,
+    drive_state: Periodic,
+    science: Periodic,
+    grains: Periodic,
     cameras: CameraStream,
-    diagnostics: DiagnosticsStream,
+    diagnostics: Periodic,
     last_command_id: u32,
     /// Engine step of the last service point.
     mark: u64,
@@ -132,16 +130,16 @@ impl Instrument {
             accelerometers: Accelerometers::new(cfg.accelerometer, dt),
             force: ForceSensors::new(&cfg.force, &walls, dt),
             pistons: PistonStates::new(r.piston_state_hz, dt),
-            clock: ClockStream(Schedule::new(r.clock_hz, dt)),
+            clock: Periodic(Schedule::new(r.clock_hz, dt)),
             gravity: GravityStream { schedule: Schedule::new(r.gravity_hz, dt), field: gravity_fn },
-            drive_state: DriveStateStream(Schedule::new(r.drive_state_hz, dt)),
-            science: ScienceStream(Schedule::new(r.science_hz, dt)),
-            grains: GrainsStream(Schedule::new(r.grains_hz, dt)),
+            drive_state: Periodic(Schedule::new(r.drive_state_hz, dt)),
+            science: Periodic(Schedule::new(r.science_hz, dt)),
+            grains: Periodic(Schedule::new(r.grains_hz, dt)),
             cameras: CameraStream {
                 schedule: cfg.cameras.as_ref().and_then(|c| Schedule::new(c.frame_rate_hz, dt)),
                 cameras: cfg.cameras.zip(renderer),
             },
-            diagnostics: DiagnosticsStream(Schedule::new(r.diagnostics_hz, dt)),
+            diagnostics: Periodic(Schedule::new(r.diagnostics_hz, dt)),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5e45_0125),
             cfg,
             engine,
@@ -191,11 +189,11 @@ impl Instrument {
     fn schedules(&self) -> impl Iterator<Item = u64> + '_ {
         let single = [
             self.pistons.next_due(),
-            self.clock.0.map(|s| s.next),
+            self.clock.next_due(),
             self.gravity.schedule.map(|s| s.next),
-            self.drive_state.0.map(|s| s.next),
-            self.science.0.map(|s| s.next),
-            self.diagnostics.0.map(|s| s.next),
+            self.drive_state.next_due(),
+            self.science.next_due(),
+            self.diagnostics.next_due(),
             self.cameras.schedule.map(|s| s.next),
         ];
         self.accelerometers.next_due().chain(self.force.next_due()).chain(single.into_iter().flatten())
@@ -223,13 +221,15 @@ impl Instrument {
         self.force.service(&tick, &mut self.rng, sink)?;
         self.accelerometers.service(&tick, engine, &mut self.rng, sink)?;
         self.pistons.service(&tick, engine, &frame, sink)?;
-        self.clock.service(&tick, sink)?;
+        let t = tick.t_s;
+        self.clock.emit_if_due(&tick, sink, || Output::Clock { t_s: t })?;
         self.gravity.service(&tick, sink)?;
-        self.drive_state.service(&tick, engine, self.last_command_id, sink)?;
-        self.science.service(&tick, engine, sink)?;
-        self.grains.service(&tick, engine, sink)?;
+        let last_command_id = self.last_command_id;
+        self.drive_state.emit_if_due(&tick, sink, || streams::drive_state(t, engine, last_command_id))?;
+        self.science.emit_if_due(&tick, sink, || Output::Science(science::sample(engine)))?;
+        self.grains.emit_if_due(&tick, sink, || streams::grains(t, engine))?;
         self.cameras.service(&tick, engine, &frame, sink)?;
-        self.diagnostics.service(&tick, engine, sink)?;
+        self.diagnostics.emit_if_due(&tick, sink, || streams::diagnostics(&tick, engine))?;
         self.mark = tick.step;
         Ok(())
     }

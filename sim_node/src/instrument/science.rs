@@ -9,28 +9,6 @@ use granular::diagnostics::{
 };
 use granular::{CellMotion, Engine};
 
-use super::output::{emit, Output, OutputSink};
-use super::schedule::{due, Schedule};
-use super::{InstrumentError, Tick};
-
-/// `science`: the thesis's diagnostics on the live state, as its schedule asks.
-pub(crate) struct ScienceStream(pub(crate) Option<Schedule>);
-
-impl ScienceStream {
-    /// Computes and emits a science sample if due.
-    pub(crate) fn service(
-        &mut self,
-        tick: &Tick,
-        engine: &dyn Engine,
-        sink: &mut dyn OutputSink,
-    ) -> Result<(), InstrumentError> {
-        if due(&mut self.0, tick.step) {
-            emit(sink, Output::Science(sample(engine)))?;
-        }
-        Ok(())
-    }
-}
-
 /// One science sample.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ScienceSample {

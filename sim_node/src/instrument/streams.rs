@@ -1,6 +1,7 @@
-//! The instrument's housekeeping streams, each owning its schedule: the simulated clock, the
+//! The instrument's housekeeping streams, each with its schedule: the simulated clock, the
 //! gravity it applies, the drive state, the grains (for 3-D views), the two cameras and the
-//! engine's health.
+//! engine's health. The ones that emit a single output when due are a [`Periodic`] and a
+//! function that builds the output.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -46,14 +47,25 @@ impl Default for StreamRates {
     }
 }
 
-/// `/clock`.
-pub(crate) struct ClockStream(pub(crate) Option<Schedule>);
+/// A stream that emits one output whenever its schedule is due: the clock, the drive state,
+/// the science telemetry, the grains and the engine's health.
+pub(crate) struct Periodic(pub(crate) Option<Schedule>);
 
-impl ClockStream {
-    /// Emits a clock tick if due.
-    pub(crate) fn service(&mut self, tick: &Tick, sink: &mut dyn OutputSink) -> Result<(), InstrumentError> {
+impl Periodic {
+    /// The next due step (a service point), if the stream is on.
+    pub(crate) fn next_due(&self) -> Option<u64> {
+        self.0.map(|s| s.next)
+    }
+
+    /// Emits `make()` if the stream is due at `tick` (the output is built only then).
+    pub(crate) fn emit_if_due(
+        &mut self,
+        tick: &Tick,
+        sink: &mut dyn OutputSink,
+        make: impl FnOnce() -> Output,
+    ) -> Result<(), InstrumentError> {
         if due(&mut self.0, tick.step) {
-            emit(sink, Output::Clock { t_s: tick.t_s })?;
+            emit(sink, make())?;
         }
         Ok(())
     }
@@ -76,70 +88,40 @@ impl GravityStream {
     }
 }
 
-/// `drive/state`: both drives now and their targets.
-pub(crate) struct DriveStateStream(pub(crate) Option<Schedule>);
-
-impl DriveStateStream {
-    /// Emits the drive state if due; `last_command_id` is the last accepted command's id.
-    pub(crate) fn service(
-        &mut self,
-        tick: &Tick,
-        engine: &dyn Engine,
-        last_command_id: u32,
-        sink: &mut dyn OutputSink,
-    ) -> Result<(), InstrumentError> {
-        if !due(&mut self.0, tick.step) {
-            return Ok(());
+/// `drive/state` at `t_s`: both drives now and their targets; `last_command_id` is the last
+/// accepted command's id.
+pub(crate) fn drive_state(t_s: f64, engine: &dyn Engine, last_command_id: u32) -> Output {
+    let w = engine.walls();
+    let st = |d: &PistonDrive| {
+        let now = d.setting_at(t_s);
+        PistonDriveState {
+            amplitude_m: now.amplitude_m,
+            target_amplitude_m: d.target().amplitude_m,
+            phase_rad: now.phase_rad,
+            ramp_progress: d.ramp_progress(t_s),
         }
-        let t = tick.t_s;
-        let w = engine.walls();
-        let st = |d: &PistonDrive| {
-            let now = d.setting_at(t);
-            PistonDriveState {
-                amplitude_m: now.amplitude_m,
-                target_amplitude_m: d.target().amplitude_m,
-                phase_rad: now.phase_rad,
-                ramp_progress: d.ramp_progress(t),
-            }
-        };
-        emit(
-            sink,
-            Output::DriveState {
-                t_s: t,
-                frequency_hz: w.bottom.setting_at(t).frequency_hz,
-                target_frequency_hz: w.bottom.target().frequency_hz,
-                bottom: st(&w.bottom),
-                top: st(&w.top),
-                last_command_id,
-            },
-        )
+    };
+    Output::DriveState {
+        t_s,
+        frequency_hz: w.bottom.setting_at(t_s).frequency_hz,
+        target_frequency_hz: w.bottom.target().frequency_hz,
+        bottom: st(&w.bottom),
+        top: st(&w.top),
+        last_command_id,
     }
 }
 
-/// `cell/grains`: every grain's position, radius and vertical speed.
-pub(crate) struct GrainsStream(pub(crate) Option<Schedule>);
-
-impl GrainsStream {
-    /// Emits the grains if due.
-    pub(crate) fn service(
-        &mut self,
-        tick: &Tick,
-        engine: &dyn Engine,
-        sink: &mut dyn OutputSink,
-    ) -> Result<(), InstrumentError> {
-        if !due(&mut self.0, tick.step) {
-            return Ok(());
-        }
-        let g = engine.grains();
-        let points = g
-            .pos
-            .iter()
-            .zip(&g.radius)
-            .zip(&g.vel)
-            .map(|((p, r), v)| [p.x as f32, p.y as f32, p.z as f32, *r as f32, v.z as f32])
-            .collect();
-        emit(sink, Output::Grains { t_s: tick.t_s, points })
-    }
+/// `cell/grains` at `t_s`: every grain's position, radius and vertical speed.
+pub(crate) fn grains(t_s: f64, engine: &dyn Engine) -> Output {
+    let g = engine.grains();
+    let points = g
+        .pos
+        .iter()
+        .zip(&g.radius)
+        .zip(&g.vel)
+        .map(|((p, r), v)| [p.x as f32, p.y as f32, p.z as f32, *r as f32, v.z as f32])
+        .collect();
+    Output::Grains { t_s, points }
 }
 
 /// The two synthetic high-speed cameras (a looks along x, b along y).
@@ -177,28 +159,12 @@ impl CameraStream {
     }
 }
 
-/// `/diagnostics`: the engine's health.
-pub(crate) struct DiagnosticsStream(pub(crate) Option<Schedule>);
-
-impl DiagnosticsStream {
-    /// Emits the engine's health if due.
-    pub(crate) fn service(
-        &mut self,
-        tick: &Tick,
-        engine: &dyn Engine,
-        sink: &mut dyn OutputSink,
-    ) -> Result<(), InstrumentError> {
-        if !due(&mut self.0, tick.step) {
-            return Ok(());
-        }
-        emit(
-            sink,
-            Output::Diagnostics {
-                t_s: tick.t_s,
-                steps: tick.step,
-                max_speed_mps: science::max_speed_mps(&engine.grains().vel),
-                impacts_dropped: engine.impacts_dropped(),
-            },
-        )
+/// `/diagnostics` at `tick`: the engine's health.
+pub(crate) fn diagnostics(tick: &Tick, engine: &dyn Engine) -> Output {
+    Output::Diagnostics {
+        t_s: tick.t_s,
+        steps: tick.step,
+        max_speed_mps: science::max_speed_mps(&engine.grains().vel),
+        impacts_dropped: engine.impacts_dropped(),
     }
 }

@@ -177,18 +177,26 @@ impl GrainRaster {
             in_row[j] = lane_mask(dxc <= dx_last);
         }
         let mut rare = 0u32;
+        // The new values go to local arrays first and are then stored whole: a store of
+        // `select(take, new, old)` back to the same slot is compiled to a masked store
+        // (vpmaskmovd), which is microcoded and several times slower on AMD Zen than a blend
+        // and a plain store (the whole frame took 4× longer on a Zen 3 EPYC).
+        // (`black_box` hides that the copies equal the slots, which would bring the masked
+        // store back.)
+        let (mut nd, mut nl, mut no) = std::hint::black_box((*depth, *level, *owner));
         for j in 0..N {
             let qj = q[j];
             let cos_theta = f32::from_bits(qj.to_bits() & lane_mask(qj > 0.0)).sqrt();
             let d = self.depth_c - self.r * cos_theta;
             let l = GRAIN_LEVEL_0 + GRAIN_LEVEL_1 * cos_theta;
             let sure = in_row[j] & lane_mask(qj > self.eps);
-            let take = sure & lane_mask(d < depth[j]);
-            rare |= (in_row[j] & lane_mask(qj.abs() <= self.eps)) | (sure & lane_mask(d == depth[j]));
-            depth[j] = select(take, d, depth[j]);
-            level[j] = select(take, l, level[j]);
-            owner[j] = (index & take) | (owner[j] & !take);
+            let take = sure & lane_mask(d < nd[j]);
+            rare |= (in_row[j] & lane_mask(qj.abs() <= self.eps)) | (sure & lane_mask(d == nd[j]));
+            nd[j] = select(take, d, nd[j]);
+            nl[j] = select(take, l, nl[j]);
+            no[j] = (index & take) | (no[j] & !take);
         }
+        (*depth, *level, *owner) = (nd, nl, no);
         rare != 0
     }
 

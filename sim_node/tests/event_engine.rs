@@ -333,3 +333,46 @@ fn drive_ramps_commanded_mid_run_are_followed_without_overlap() {
     assert_eq!(f.z_top_m, k.z_m);
     assert!(e.grains().pos.iter().all(|p| p.z > f.z_bottom_m && p.z < f.z_top_m));
 }
+
+/// Runs `t_s` of simulated time in ticks of `tick_s`, checking the invariants after each.
+fn run_ticks_checked(e: &mut EventEngine, t_s: f64, tick_s: f64) {
+    let steps = (tick_s / e.dt_s()).round().max(1.0) as u64;
+    while e.time_s() < t_s {
+        e.run_steps(steps).unwrap();
+        let inv = e.invariants();
+        let t = e.time_s();
+        assert!(inv.pair_overlap_rel <= 1e-9, "t = {t}: pair overlap {:e} R", inv.pair_overlap_rel);
+        assert!(inv.wall_overlap_rel <= 1e-9, "t = {t}: wall overlap {:e} R", inv.wall_overlap_rel);
+        assert_eq!(inv.escaped, None, "t = {t}");
+    }
+    assert!(e.stats().max_lateness_s <= 0.0, "an event in the past: {:e} s", e.stats().max_lateness_s);
+}
+
+#[test]
+fn grid_frame_under_strong_varying_gravity_keeps_every_grain_inside_and_apart() {
+    // Cell membership and crossings are in an inertial frame re-anchored to the lab every
+    // GRID_ANCHOR_MIN_S = 5 ms under strong gravity: a lateral g of 60 and 40 m/s² swinging at
+    // 3 and 5 Hz on top of 1 g moves that frame up to ≈ 0.8 mm (most of a cell) from the lab
+    // between anchorings. A missed neighbour would show as an overlap, a wall skipped for a
+    // wrong drift bound as an escape or a wall overlap.
+    let mut e = EventEngine::new(set_s(500, 0.9, 0.2)).unwrap();
+    e.set_gravity(Box::new(|t: f64| {
+        let w = 2.0 * std::f64::consts::PI;
+        Vector3::new(60.0 * (w * 3.0 * t).sin(), 40.0 * (w * 5.0 * t).cos(), -9.81)
+    }));
+    run_ticks_checked(&mut e, 0.3, 1e-3);
+    let st = e.stats();
+    assert!(st.pair > 1000 && st.wall > 1000 && st.cell > 1000, "{st:?}");
+}
+
+#[test]
+fn grid_frame_under_iss_like_jitter_keeps_every_grain_inside_and_apart() {
+    // 1 mg of jitter at 0.5 and 7 Hz: the frame is re-anchored every ≈ 0.3 s.
+    let mut e = EventEngine::new(set_s(500, 0.9, 0.2)).unwrap();
+    e.set_gravity(Box::new(|t: f64| {
+        let w = 2.0 * std::f64::consts::PI;
+        Vector3::new(1e-2 * (w * 0.5 * t).sin(), 1e-2 * (w * 7.0 * t).cos(), -1e-5)
+    }));
+    run_ticks_checked(&mut e, 0.8, 2e-3);
+    assert!(e.stats().pair > 1000, "{:?}", e.stats());
+}

@@ -42,6 +42,11 @@ impl Grid {
         }
     }
 
+    /// The smallest cell side (m).
+    pub fn cell_size_m(&self) -> f64 {
+        self.size.min()
+    }
+
     /// Cells per axis.
     pub fn dims(&self) -> [usize; 3] {
         self.n

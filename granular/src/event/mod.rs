@@ -56,6 +56,14 @@ pub const COLLAPSE_WINDOW_S: f64 = 1e-3;
 /// soft-sphere contact time at set S) before the run is stopped as collapsed.
 pub const COLLAPSE_EVENTS: u64 = 2000;
 
+/// Longest time (s) between two re-anchorings of the grid frame under gravity, and the
+/// shortest: the grid frame is re-anchored once ½|g|T² reaches [`GRID_DRIFT_CELLS`] of a cell.
+pub const GRID_ANCHOR_MAX_S: f64 = 1.0;
+/// See [`GRID_ANCHOR_MAX_S`].
+pub const GRID_ANCHOR_MIN_S: f64 = 0.005;
+/// Drift of the grid frame from the lab (in cells) after which it is re-anchored.
+pub const GRID_DRIFT_CELLS: f64 = 0.05;
+
 /// Counts of processed events.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EventStats {
@@ -120,6 +128,12 @@ pub struct EventEngine {
     /// Time of each grain's own next event (crossing, wall or recheck) as last scheduled.
     own_t: Vec<f64>,
     grid: Grid,
+    /// The grid frame: the inertial frame that matched the lab in position and velocity at
+    /// `anchor_t_s` (D and U of the gravity track then). Cell membership and crossings are in
+    /// it, so a crossing is a straight line (see [`EventEngine::grid_motion`]).
+    anchor_t_s: f64,
+    anchor_d_m: Vector3<f64>,
+    anchor_u_mps: Vector3<f64>,
     cal: Calendar,
     gravity: GravityTrack,
     dt_s: f64,
@@ -205,6 +219,9 @@ impl EventEngine {
             counter: vec![0; n],
             own_t: vec![f64::NEG_INFINITY; n],
             grid,
+            anchor_t_s: 0.0,
+            anchor_d_m: Vector3::zeros(),
+            anchor_u_mps: Vector3::zeros(),
             cal: Calendar::default(),
             gravity: GravityTrack::none(),
             dt_s,
@@ -276,15 +293,23 @@ impl EventEngine {
         }
     }
 
-    /// Brings every grain to `t_now` and predicts every event again.
+    /// Brings every grain to `t_now`, re-anchors the grid frame to the lab (each grain into
+    /// the cell of its lab position) and predicts every event again.
     fn repredict_all(&mut self) {
         self.refresh_bounds();
         self.cal.clear();
         let t = self.t_now;
         self.gravity.extend_to(t + RECHECK_S);
+        let (d, u, _) = self.gravity.at(t);
+        (self.anchor_t_s, self.anchor_d_m, self.anchor_u_mps) = (t, d, u);
         for i in 0..self.g.len() {
             self.advance(i, t);
             self.counter[i] = self.counter[i].wrapping_add(1);
+            let c = self.grid.coords_of(&(self.g.pos[i] + d));
+            if c != self.grid.cell_of(i) {
+                self.grid.remove(i);
+                self.grid.insert(i, c);
+            }
         }
         for i in 0..self.g.len() {
             self.predict(i);
@@ -323,6 +348,30 @@ impl EventEngine {
         (self.g.pos[i] + self.g.vel[i] * (t - self.t_loc[i]) + d, self.g.vel[i] + u)
     }
 
+    /// Grain `i`'s position and velocity at `t` in the grid frame: a straight line,
+    /// P(t) = X + V (t − t_i) + D_a + U_a (t − t_a). The lab position is P + G(t) with
+    /// G = D(t) − D_a − U_a (t − t_a), the same for every grain, so grid cells hold the same
+    /// neighbours as lab cells would; |G| ≤ ½ |g|max (t − t_a)².
+    #[inline]
+    fn grid_motion(&self, i: usize, t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let w = self.g.vel[i] + self.anchor_u_mps;
+        let p = self.g.pos[i]
+            + self.g.vel[i] * (t - self.t_loc[i])
+            + self.anchor_d_m
+            + self.anchor_u_mps * (t - self.anchor_t_s);
+        (p, w)
+    }
+
+    /// How long the grid frame may stay anchored under the gravity bound `gb` (s).
+    fn anchor_period_s(&self) -> f64 {
+        let g = self.gravity.bound().amax();
+        if g <= 0.0 {
+            return f64::INFINITY;
+        }
+        let cell_m = self.grid.cell_size_m();
+        (2.0 * GRID_DRIFT_CELLS * cell_m / g).sqrt().clamp(GRID_ANCHOR_MIN_S, GRID_ANCHOR_MAX_S)
+    }
+
     /// Predicts grain `i`'s next events from `t_now` and schedules them.
     fn predict(&mut self, i: usize) {
         let t = self.t_now;
@@ -337,32 +386,31 @@ impl EventEngine {
         };
         let mut own_t = t + RECHECK_S;
         let mut own = EventKind::Recheck;
-        // Cell crossing.
+        // Cell crossing: a straight line in the grid frame.
         let c = self.grid.cell_of(i);
+        let (pg, wg) = self.grid_motion(i, t);
         for axis in 0..3 {
             let (lo, hi, outer_lo, outer_hi) = self.grid.bounds(axis, c[axis]);
-            let m = gb[axis];
-            if !outer_hi {
-                match first_contact(t, own_t, m, 0.0, |tt| {
-                    let (p, w) = path(tt);
-                    (hi - p[axis], -w[axis])
-                }) {
-                    Hit::At(tc) => (own_t, own) = (tc, EventKind::Cell { axis: axis as u8, dir: 1 }),
-                    Hit::Stalled(ts) => (own_t, own) = (ts, EventKind::Recheck),
-                    Hit::None => {}
-                }
-            }
-            if !outer_lo {
-                match first_contact(t, own_t, m, 0.0, |tt| {
-                    let (p, w) = path(tt);
-                    (p[axis] - lo, w[axis])
-                }) {
-                    Hit::At(tc) => (own_t, own) = (tc, EventKind::Cell { axis: axis as u8, dir: -1 }),
-                    Hit::Stalled(ts) => (own_t, own) = (ts, EventKind::Recheck),
-                    Hit::None => {}
-                }
+            let (p, w) = (pg[axis], wg[axis]);
+            let (face, dir) = if w > 0.0 && !outer_hi {
+                (hi, 1)
+            } else if w < 0.0 && !outer_lo {
+                (lo, -1)
+            } else {
+                continue;
+            };
+            let tc = t + ((face - p) / w).max(0.0);
+            if tc < own_t {
+                (own_t, own) = (tc, EventKind::Cell { axis: axis as u8, dir });
             }
         }
+        // The lab is the grid frame shifted by G (see `grid_motion`): over [t, own_t],
+        // |G| ≤ |G(t)| + |G'(t)| h + ½ g h² per axis.
+        let h = own_t - t;
+        let (d_now, u_now, _) = grav.at(t);
+        let g_now = d_now - self.anchor_d_m - self.anchor_u_mps * (t - self.anchor_t_s);
+        let gp_now = u_now - self.anchor_u_mps;
+        let drift = g_now.abs() + gp_now.abs() * h + gb * (0.5 * h * h);
         // Walls.
         let walls = &self.walls;
         let a_box = if walls.motion == CellMotion::WholeBox { self.a_bound[0] } else { 0.0 };
@@ -374,6 +422,7 @@ impl EventEngine {
         let margin = tol + 1e-9 * r;
         let open_bounds = |axis: usize| {
             let (lo, hi, outer_lo, outer_hi) = self.grid.bounds(axis, c[axis]);
+            let (lo, hi) = (lo - drift[axis], hi + drift[axis]);
             (if outer_lo { f64::NEG_INFINITY } else { lo }, if outer_hi { f64::INFINITY } else { hi })
         };
         let (x_lo, x_hi) = open_bounds(0);
@@ -628,6 +677,9 @@ impl EventEngine {
 
     /// Processes every event up to simulated time `t_s` (without moving the step counter).
     pub fn advance_to(&mut self, t_s: f64) -> Result<(), EngineError> {
+        if self.t_now - self.anchor_t_s >= self.anchor_period_s() {
+            self.dirty = true;
+        }
         if self.dirty {
             self.repredict_all();
         }

@@ -111,14 +111,36 @@ pub struct Invariants {
     pub escaped: Option<usize>,
 }
 
+/// A grain's free-fall-frame motion, packed in one cache line: what every pair prediction
+/// reads of each candidate (position X at `t_loc_s`, velocity V, radius). The pair scan is
+/// bound by memory; one line per candidate instead of four.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Kin {
+    pos_m: Vector3<f64>,
+    t_loc_s: f64,
+    vel_mps: Vector3<f64>,
+    radius_m: f64,
+}
+
+impl Kin {
+    /// Free-fall-frame position at `t_s`.
+    #[inline(always)]
+    fn at(&self, t_s: f64) -> Vector3<f64> {
+        self.pos_m + self.vel_mps * (t_s - self.t_loc_s)
+    }
+}
+
 /// The event-driven hard-sphere engine of one cell.
 pub struct EventEngine {
     config: SimConfig,
     walls: Walls,
     table: ContactTable,
-    /// Static grain data, and the free-fall-frame state X, V, ω, orientation at `t_loc`.
+    /// Static grain data, ω and orientation; X and V are in `kin` (`g.pos` and `g.vel` are
+    /// not kept up to date: [`EventEngine::grains`] gives the lab state).
     g: Grains,
-    t_loc: Vec<f64>,
+    /// Free-fall-frame X, V at each grain's own time.
+    kin: Vec<Kin>,
     /// Time at which each grain's stored orientation holds: it is brought forward only when
     /// ω changes (a collision) or for a snapshot, not at every event.
     t_rot: Vec<f64>,
@@ -211,8 +233,10 @@ impl EventEngine {
             config,
             walls,
             table,
+            kin: (0..n)
+                .map(|i| Kin { pos_m: g.pos[i], t_loc_s: 0.0, vel_mps: g.vel[i], radius_m: g.radius[i] })
+                .collect(),
             g,
-            t_loc: vec![0.0; n],
             t_rot: vec![0.0; n],
             last_coll_s: vec![f64::NEG_INFINITY; n],
             last_partner: vec![u32::MAX; n],
@@ -271,7 +295,7 @@ impl EventEngine {
         self.g.memory_bytes()
             + self.cal.len() * Calendar::slot_bytes()
             + self.grid.memory_bytes()
-            + self.g.len() * (8 + 8 + 8 + 4 + 4 + 4)
+            + self.g.len() * (std::mem::size_of::<Kin>() + 8 + 8 + 4 + 4 + 4)
     }
 
     /// Linear momentum Σ m v in the lab frame now (kg·m/s).
@@ -305,7 +329,7 @@ impl EventEngine {
         for i in 0..self.g.len() {
             self.advance(i, t);
             self.counter[i] = self.counter[i].wrapping_add(1);
-            let c = self.grid.coords_of(&(self.g.pos[i] + d));
+            let c = self.grid.coords_of(&(self.kin[i].pos_m + d));
             if c != self.grid.cell_of(i) {
                 self.grid.remove(i);
                 self.grid.insert(i, c);
@@ -321,10 +345,11 @@ impl EventEngine {
     /// follows in [`Self::advance_rotation`].
     #[inline]
     fn advance(&mut self, i: usize, t: f64) {
-        let dt = t - self.t_loc[i];
+        let k = &mut self.kin[i];
+        let dt = t - k.t_loc_s;
         if dt != 0.0 {
-            self.g.pos[i] += self.g.vel[i] * dt;
-            self.t_loc[i] = t;
+            k.pos_m += k.vel_mps * dt;
+            k.t_loc_s = t;
         }
     }
 
@@ -345,7 +370,8 @@ impl EventEngine {
     #[inline]
     fn lab(&self, i: usize, t: f64) -> (Vector3<f64>, Vector3<f64>) {
         let (d, u, _) = self.gravity.at(t);
-        (self.g.pos[i] + self.g.vel[i] * (t - self.t_loc[i]) + d, self.g.vel[i] + u)
+        let k = &self.kin[i];
+        (k.at(t) + d, k.vel_mps + u)
     }
 
     /// Grain `i`'s position and velocity at `t` in the grid frame: a straight line,
@@ -354,9 +380,10 @@ impl EventEngine {
     /// neighbours as lab cells would; |G| ≤ ½ |g|max (t − t_a)².
     #[inline]
     fn grid_motion(&self, i: usize, t: f64) -> (Vector3<f64>, Vector3<f64>) {
-        let w = self.g.vel[i] + self.anchor_u_mps;
-        let p = self.g.pos[i]
-            + self.g.vel[i] * (t - self.t_loc[i])
+        let k = &self.kin[i];
+        let w = k.vel_mps + self.anchor_u_mps;
+        let p = k.pos_m
+            + k.vel_mps * (t - k.t_loc_s)
             + self.anchor_d_m
             + self.anchor_u_mps * (t - self.anchor_t_s);
         (p, w)
@@ -376,7 +403,7 @@ impl EventEngine {
     fn predict(&mut self, i: usize) {
         let t = self.t_now;
         let ci = self.counter[i];
-        let (x, v, tl, r) = (self.g.pos[i], self.g.vel[i], self.t_loc[i], self.g.radius[i]);
+        let Kin { pos_m: x, t_loc_s: tl, vel_mps: v, radius_m: r } = self.kin[i];
         let tol = CONTACT_TOLERANCE * r;
         let gb = self.gravity.bound();
         let grav = &self.gravity;
@@ -463,15 +490,15 @@ impl EventEngine {
         // (pushed before this one, so first at equal times) or an earlier event of j changes
         // j's counter first, so such a pair event could only be popped as stale.
         let xi = x + v * (t - tl);
-        let (g, t_loc, counter, own_ts, cal) =
-            (&self.g, &self.t_loc, &self.counter, &self.own_t, &mut self.cal);
+        let (kin, counter, own_ts, cal) = (&self.kin, &self.counter, &self.own_t, &mut self.cal);
         self.grid.for_each_near(c, |j| {
             let ju = j as usize;
             if ju == i {
                 return;
             }
-            let xj = g.pos[ju] + g.vel[ju] * (t - t_loc[ju]);
-            if let Some(d) = pair_time(xi - xj, v - g.vel[ju], r + g.radius[ju]) {
+            let kj = &kin[ju];
+            let xj = kj.at(t);
+            if let Some(d) = pair_time(xi - xj, v - kj.vel_mps, r + kj.radius_m) {
                 let tp = t + d;
                 if tp <= own_t && tp < own_ts[ju] {
                     cal.push(tp, i as u32, ci, EventKind::Pair { j, count_j: counter[ju] });
@@ -600,14 +627,15 @@ impl EventEngine {
 
     fn collide_pair(&mut self, i: usize, j: usize, t: f64) -> Result<(), EngineError> {
         let g = &mut self.g;
-        let d = g.pos[i] - g.pos[j];
+        let kin = &mut self.kin;
+        let d = kin[i].pos_m - kin[j].pos_m;
         let dist = d.norm();
         if dist <= 0.0 {
             return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: i });
         }
         let n = d / dist;
         let (ri, rj) = (g.radius[i], g.radius[j]);
-        let gv = collide::contact_velocity(n, g.vel[i], g.omega[i], ri, g.vel[j], g.omega[j], rj);
+        let gv = collide::contact_velocity(n, kin[i].vel_mps, g.omega[i], ri, kin[j].vel_mps, g.omega[j], rj);
         let p = self.table.pair(g.species[i], g.species[j]);
         let recent = t - self.last_coll_s[i] < p.contact_time_s || t - self.last_coll_s[j] < p.contact_time_s;
         if recent {
@@ -616,8 +644,8 @@ impl EventEngine {
         let eps = if recent { 1.0 } else { self.config.material.restitution };
         let m_eff = g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]);
         let jv = collide::impulse(n, gv, m_eff, eps, p.mu);
-        g.vel[i] += jv * g.inv_mass[i];
-        g.vel[j] -= jv * g.inv_mass[j];
+        kin[i].vel_mps += jv * g.inv_mass[i];
+        kin[j].vel_mps -= jv * g.inv_mass[j];
         let tq = n.cross(&jv);
         g.omega[i] -= tq * (ri * g.inv_inertia[i]);
         g.omega[j] -= tq * (rj * g.inv_inertia[j]);
@@ -626,7 +654,7 @@ impl EventEngine {
         self.last_partner[i] = j as u32;
         self.last_partner[j] = i as u32;
         for k in [i, j] {
-            let ok = g.vel[k].iter().chain(g.omega[k].iter()).all(|x| x.is_finite());
+            let ok = kin[k].vel_mps.iter().chain(g.omega[k].iter()).all(|x| x.is_finite());
             if !ok {
                 return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: k });
             }
@@ -645,11 +673,11 @@ impl EventEngine {
         let eps = if recent { 1.0 } else { self.config.material.restitution };
         let m = self.g.mass[i];
         let jv = collide::impulse(gap.n, gv, m, eps, mu);
-        self.g.vel[i] += jv * self.g.inv_mass[i];
+        self.kin[i].vel_mps += jv * self.g.inv_mass[i];
         self.g.omega[i] -= gap.n.cross(&jv) * (r * self.g.inv_inertia[i]);
         self.last_coll_s[i] = t;
         self.last_partner[i] = (1 << 24) + w.0 as u32;
-        if !self.g.vel[i].iter().chain(self.g.omega[i].iter()).all(|x| x.is_finite()) {
+        if !self.kin[i].vel_mps.iter().chain(self.g.omega[i].iter()).all(|x| x.is_finite()) {
             return Err(EngineError::NonFinite { t_s: t, step: self.step, grain: i });
         }
         let jn = jv.dot(&gap.n);
@@ -699,9 +727,9 @@ impl EventEngine {
         let t = self.t_now;
         let (d, u, _) = self.gravity.at(t);
         for i in 0..out.len() {
-            let dt = t - self.t_loc[i];
-            out.pos[i] = self.g.pos[i] + self.g.vel[i] * dt + d;
-            out.vel[i] = self.g.vel[i] + u;
+            let k = &self.kin[i];
+            out.pos[i] = k.pos_m + k.vel_mps * (t - k.t_loc_s) + d;
+            out.vel[i] = k.vel_mps + u;
             let dt_rot = t - self.t_rot[i];
             if dt_rot != 0.0 && self.g.omega[i] != Vector3::zeros() {
                 out.orientation[i] = rotate(self.g.orientation[i], self.g.omega[i] * dt_rot);
@@ -793,8 +821,8 @@ impl Engine for EventEngine {
         let (d_new, u_new, _) = track.at(t);
         for i in 0..self.g.len() {
             self.advance(i, t);
-            self.g.pos[i] += d_old - d_new;
-            self.g.vel[i] += u_old - u_new;
+            self.kin[i].pos_m += d_old - d_new;
+            self.kin[i].vel_mps += u_old - u_new;
         }
         self.gravity = track;
         self.dirty = true;

@@ -29,6 +29,10 @@ pub const PROTOCOLS: &[ShippedProtocol] = &[
         name: "asymmetric-driving",
         toml: include_str!("../protocols/asymmetric-driving.toml"),
     },
+    ShippedProtocol {
+        name: "falcon-dense-cluster",
+        toml: include_str!("../protocols/falcon-dense-cluster.toml"),
+    },
 ];
 
 /// Folder of the shipped protocols in the source tree.

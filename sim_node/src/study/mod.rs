@@ -5,8 +5,12 @@
 //! | module | what |
 //! |---|---|
 //! | [`setup`] | one simulated run described in millimetres and what it measures |
+//! | [`window`] | a window of a run from a given state: observables, engine agreement |
+//! | [`clustered`] | the clustered benchmark cases: stored warmed states, DEM references |
 
+pub mod clustered;
 pub mod setup;
+pub mod window;
 
 use granular::diagnostics::DiagnosticsError;
 use granular::{ConfigError, EngineError};

@@ -434,7 +434,7 @@ impl Deadline {
 }
 
 /// The cell as the diagnostics see it: the rigid box (Falcon) or the piston cell.
-struct Geometry {
+pub(crate) struct Geometry {
     rigid: RigidBox,
     piston: Option<PistonCell>,
 }
@@ -442,7 +442,7 @@ struct Geometry {
 impl Geometry {
     /// The rigid box of `cell` (always, as its checks apply to every cell), and its piston
     /// cell unless `falcon`.
-    fn new(cell: &CellConfig, falcon: bool) -> Result<Self, StudyError> {
+    pub(crate) fn new(cell: &CellConfig, falcon: bool) -> Result<Self, StudyError> {
         let rigid = RigidBox::new(cell.width_x_m, cell.bottom.amplitude_m)?;
         let piston = if falcon {
             None
@@ -459,7 +459,7 @@ impl Geometry {
     }
 
     /// The space the grains can be in at time `t_s` of a drive at `f_hz`.
-    fn extent_at(&self, t_s: f64, f_hz: f64) -> Result<CellExtent, StudyError> {
+    pub(crate) fn extent_at(&self, t_s: f64, f_hz: f64) -> Result<CellExtent, StudyError> {
         Ok(match &self.piston {
             Some(p) => p.extent_at(t_s, f_hz)?,
             None => self.rigid.extent(),
@@ -467,7 +467,7 @@ impl Geometry {
     }
 
     /// The z range the KS test of the regime looks at.
-    fn ks_zone(&self) -> ZRange {
+    pub(crate) fn ks_zone(&self) -> ZRange {
         match &self.piston {
             Some(p) => p.constraint_free_zone(),
             None => self.rigid.ks_zone(),
@@ -478,20 +478,25 @@ impl Geometry {
 /// Sums over the half-period samples of what [`RunObservables`] reports as means, the pooled
 /// positions and the last sample's.
 #[derive(Default)]
-struct SampleSums {
-    pooled: Vec<Vector3<f64>>,
+pub(crate) struct SampleSums {
+    pub(crate) pooled: Vec<Vector3<f64>>,
     last: Vec<Vector3<f64>>,
-    cluster_fraction: f64,
-    cluster_packing_fraction: f64,
-    caged_fraction: f64,
+    pub(crate) cluster_fraction: f64,
+    pub(crate) cluster_packing_fraction: f64,
+    pub(crate) caged_fraction: f64,
     median_z_m: f64,
     thickness_m: f64,
-    samples: usize,
+    pub(crate) samples: usize,
 }
 
 impl SampleSums {
     /// Adds one sample: grain positions `pos` (m, cell frame) of radius `radius_m` in `extent`.
-    fn add(&mut self, pos: Vec<Vector3<f64>>, radius_m: f64, extent: &CellExtent) -> Result<(), StudyError> {
+    pub(crate) fn add(
+        &mut self,
+        pos: Vec<Vector3<f64>>,
+        radius_m: f64,
+        extent: &CellExtent,
+    ) -> Result<(), StudyError> {
         let marking = mark_cluster(&pos, PerGrain::Same(radius_m), &ClusterConfig::default())?;
         let phi = local_packing_fractions(&pos, PerGrain::Same(radius_m), Some(extent))?;
         self.cluster_fraction += marking.fraction();

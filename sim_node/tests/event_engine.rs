@@ -367,7 +367,7 @@ fn grid_frame_under_strong_varying_gravity_keeps_every_grain_inside_and_apart() 
 
 #[test]
 fn grid_frame_under_iss_like_jitter_keeps_every_grain_inside_and_apart() {
-    // 1 mg of jitter at 0.5 and 7 Hz: the frame is re-anchored every ≈ 0.3 s.
+    // 1 mg of jitter at 0.5 and 7 Hz: the frame is re-anchored every ≈ 0.1 s.
     let mut e = EventEngine::new(set_s(500, 0.9, 0.2)).unwrap();
     e.set_gravity(Box::new(|t: f64| {
         let w = 2.0 * std::f64::consts::PI;

@@ -307,14 +307,25 @@ mod tests {
     fn stored_states_round_trip_bit_for_bit() {
         let dir = std::env::temp_dir().join(format!("clustered-{}", std::process::id()));
         let path = state_path(&dir, "x", 3);
+        // Positions, velocities and spins of the sizes a state holds, from random bits: with
+        // serde_json's default float parser some of them came back one ULP off.
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = |scale: f64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (f64::from_bits(0x3ff0_0000_0000_0000 | (x >> 12)) - 1.5) * scale
+        };
+        let mut triples =
+            |n: usize, scale: f64| (0..n).map(|_| [next(scale), next(scale), next(scale)]).collect();
         let state = StoredState {
             case: "x".into(),
             seed: 3,
             warmup_s: 1.0,
             config_hash: "h".into(),
-            pos: vec![[0.1, -1e-300, std::f64::consts::PI]],
-            vel: vec![[1.0 / 3.0, 0.0, -0.0]],
-            omega: vec![[1e300, 2.5, -7.0]],
+            pos: triples(3000, 0.03),
+            vel: triples(3000, 0.5),
+            omega: triples(3000, 2000.0),
         };
         write_state(&path, &state).unwrap_or_else(|e| panic!("{e}"));
         let back = read_state(&path).unwrap_or_else(|e| panic!("{e}"));

@@ -267,6 +267,20 @@ pub fn agreement(ev: &WindowObservables, dem: &[WindowObservables]) -> Result<Ve
         rule: "p ≥ 0.05".into(),
         holds: Some(ks.p_value >= 0.05),
     });
+    // The pooled samples are far from independent (the same grains, half a period apart), so
+    // the KS p-value above rejects two DEM seeds of the same state too; judged like the impact
+    // figures, the event engine's distance from the DEM is at most the DEM's seed-to-seed one.
+    let seed_d = match dem.get(1) {
+        Some(d1) => Some(ks_two_sample(&d.z_sample_m, &d1.z_sample_m, 0.05)?),
+        None => None,
+    };
+    rows.push(AgreementRow {
+        quantity: "z-profile KS distance",
+        event: format!("D = {:.4}", ks.d),
+        dem: seed_d.map_or("-".into(), |s| format!("seeds: D = {:.4} (p = {:.3})", s.d, s.p_value)),
+        rule: "D ≤ the DEM seed-to-seed D".into(),
+        holds: seed_d.map(|s| ks.d <= s.d),
+    });
     rows.push(AgreementRow {
         quantity: "piston power, both (W)",
         event: format!("{:.4e}", ev.total_power_w()),
@@ -328,7 +342,7 @@ mod tests {
         let mut d1 = window("dem");
         d1.side_impacts_per_s = 1100.0;
         let rows = agreement(&window("event"), &[d0.clone(), d1.clone()]).unwrap_or_default();
-        assert_eq!(rows.len(), 10);
+        assert_eq!(rows.len(), 11);
         assert!(rows.iter().all(|r| r.holds != Some(false)), "{rows:#?}");
         // φ_ℓ 11 % off, cluster fraction 0.06 off, T_g 6 % off, power 6 % off, the impact
         // rate further than the seed spread, another regime, a shifted z-profile: each fails.
@@ -342,10 +356,10 @@ mod tests {
         e.z_sample_m = e.z_sample_m.iter().map(|z| z + 1e-3).collect();
         let rows = agreement(&e, &[d0.clone(), d1]).unwrap_or_default();
         let failed: Vec<&str> = rows.iter().filter(|r| r.holds == Some(false)).map(|r| r.quantity).collect();
-        assert_eq!(failed.len(), 7, "{failed:?}");
-        // One reference: the impact rows cannot be judged.
+        assert_eq!(failed.len(), 8, "{failed:?}");
+        // One reference: the impact rows and the KS distance cannot be judged.
         let rows = agreement(&window("event"), &[d0]).unwrap_or_default();
-        assert_eq!(rows.iter().filter(|r| r.holds.is_none()).count(), 4);
+        assert_eq!(rows.iter().filter(|r| r.holds.is_none()).count(), 5);
         assert!(agreement(&window("event"), &[]).is_err());
     }
 }

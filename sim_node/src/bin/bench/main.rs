@@ -23,7 +23,8 @@ use granular::{CellPreset, Engine, EngineKind, Fidelity, GrainInit, SimConfig, S
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-/// Time the soft-sphere engine on the main SpaceGrains cell.
+/// Time the engines: the soft-sphere DEM (or --engine event) on the main SpaceGrains cell, or
+/// either engine on a clustered case (--case) against stored DEM references.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about = None)]
 struct Args {
@@ -67,7 +68,7 @@ struct Args {
     #[arg(long, default_value_t = 2.0)]
     sim_s: f64,
     /// A clustered case instead of the main cell: iss-cluster (set S, N = 4000, ISS
-    /// profile, a complete cluster) or falcon-6800 (Falcon replica, N = 6800, microgravity),
+    /// profile, clustered after 10 s) or falcon-6800 (Falcon replica, N = 6800, microgravity),
     /// run from its stored state with --engine (event or dem) and compared with the stored
     /// DEM references.
     #[arg(long)]

@@ -75,6 +75,7 @@ fn every_reference_recording_replays() {
         assert!(bus.not_on_bus.is_empty(), "{}: {:?}", protocol.name, bus.not_on_bus);
         assert_eq!(*log.lock().unwrap(), count_per_topic(&source), "{}: published per topic", protocol.name);
     }
-    // "A few MiB in all."
-    assert!(total_bytes < 8 << 20, "reference recordings take {total_bytes} bytes");
+    // A few MiB in all: six protocols of 0.1 s, 0.6–2.3 MB each (both cameras' frames are most
+    // of it), 10.2 MB with the Falcon N = 6800 one.
+    assert!(total_bytes < 12 << 20, "reference recordings take {total_bytes} bytes");
 }

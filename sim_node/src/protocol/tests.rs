@@ -68,6 +68,7 @@ fn every_shipped_protocol_parses_and_validates() {
         names,
         [
             "asymmetric-driving.toml",
+            "falcon-dense-cluster.toml",
             "iss-clustering.toml",
             "maxwell-demon.toml",
             "parabolic-flight-parabola.toml",

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::StudyError;
 use granular::diagnostics::{
     caging_summary, compartment_counts, local_packing_fractions, mark_cluster, median, CellExtent,
-    ClusterConfig, PerGrain, PistonCell, RegimeConfig, RigidBox, ZRange, PHI_CAGE,
+    ClusterConfig, PerGrain, PistonCell, RegimeConfig, RegimeReport, RigidBox, ZRange, PHI_CAGE,
 };
 use granular::{build_engine, CellConfig, CellPreset, ContactTable, Engine, EngineKind, Fidelity, SimConfig};
 
@@ -338,13 +338,7 @@ impl RunSetup {
             return Err(StudyError::invalid("stats_from_s", stats_from_s, "leaves no half-period sample"));
         }
         let s = sums.samples as f64;
-        let extent = geometry.extent_at(0.0, f_hz)?;
-        let rep = granular::diagnostics::classify_regime(
-            &sums.pooled,
-            geometry.ks_zone(),
-            &extent,
-            &RegimeConfig::default(),
-        )?;
+        let rep = geometry.regime_of(&sums.pooled, f_hz)?;
         let speeds: f64 = engine.grains().vel.iter().map(|v| v.norm()).sum::<f64>() / self.n.max(1) as f64;
         Ok(RunObservables {
             n: self.n,
@@ -464,6 +458,12 @@ impl Geometry {
             Some(p) => p.extent_at(t_s, f_hz)?,
             None => self.rigid.extent(),
         })
+    }
+
+    /// The regime (§4.2) of the positions `pooled` from the samples of a drive at `f_hz`.
+    pub(crate) fn regime_of(&self, pooled: &[Vector3<f64>], f_hz: f64) -> Result<RegimeReport, StudyError> {
+        let extent = self.extent_at(0.0, f_hz)?;
+        Ok(granular::diagnostics::classify_regime(pooled, self.ks_zone(), &extent, &RegimeConfig::default())?)
     }
 
     /// The z range the KS test of the regime looks at.

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::setup::{Geometry, SampleSums};
 use super::StudyError;
-use granular::diagnostics::{granular_temperature_thesis_j, ks_two_sample, RegimeConfig};
+use granular::diagnostics::{granular_temperature_thesis_j, ks_two_sample};
 use granular::{CellConfig, Engine, WallId};
 
 /// Longest tick (s) between two readings of the wall impulses and impacts.
@@ -163,13 +163,7 @@ pub fn measure_window(
     if sums.samples == 0 {
         return Err(StudyError::invalid("window_s", window_s, "is shorter than half a drive period"));
     }
-    let extent = geometry.extent_at(0.0, f_hz)?;
-    let rep = granular::diagnostics::classify_regime(
-        &sums.pooled,
-        geometry.ks_zone(),
-        &extent,
-        &RegimeConfig::default(),
-    )?;
+    let rep = geometry.regime_of(&sums.pooled, f_hz)?;
     let simulated_s = (engine.step_index() - step0) as f64 * dt;
     let s = sums.samples as f64;
     let mut z: Vec<f64> = sums.pooled.iter().map(|p| p.z).collect();
@@ -229,6 +223,19 @@ pub fn agreement(ev: &WindowObservables, dem: &[WindowObservables]) -> Result<Ve
     let Some(d) = dem.first() else {
         return Err(StudyError::invalid("dem references", 0.0, "at least one is needed"));
     };
+    // A figure and its DEM counterpart, formatted as `fmt`, and whether `holds(event, dem)`.
+    let row = |quantity, (e, dm): (f64, f64), fmt: fn(f64) -> String, rule: &str, holds: bool| AgreementRow {
+        quantity,
+        event: fmt(e),
+        dem: fmt(dm),
+        rule: rule.into(),
+        holds: Some(holds),
+    };
+    let fixed3 = |x: f64| format!("{x:.3}");
+    let sci4 = |x: f64| format!("{x:.4e}");
+    let phi = (ev.cluster_packing_fraction, d.cluster_packing_fraction);
+    let fraction = (ev.cluster_fraction, d.cluster_fraction);
+    let temperature = (ev.temperature_j, d.temperature_j);
     let mut rows = vec![
         AgreementRow {
             quantity: "regime",
@@ -237,27 +244,9 @@ pub fn agreement(ev: &WindowObservables, dem: &[WindowObservables]) -> Result<Ve
             rule: "the same".into(),
             holds: Some(ev.regime == d.regime),
         },
-        AgreementRow {
-            quantity: "φ_ℓ of the cluster",
-            event: format!("{:.3}", ev.cluster_packing_fraction),
-            dem: format!("{:.3}", d.cluster_packing_fraction),
-            rule: "within 10 %".into(),
-            holds: Some(rel(ev.cluster_packing_fraction, d.cluster_packing_fraction) <= 0.10),
-        },
-        AgreementRow {
-            quantity: "cluster fraction",
-            event: format!("{:.3}", ev.cluster_fraction),
-            dem: format!("{:.3}", d.cluster_fraction),
-            rule: "within 0.05".into(),
-            holds: Some((ev.cluster_fraction - d.cluster_fraction).abs() <= 0.05),
-        },
-        AgreementRow {
-            quantity: "T_g (J)",
-            event: format!("{:.4e}", ev.temperature_j),
-            dem: format!("{:.4e}", d.temperature_j),
-            rule: "within 5 %".into(),
-            holds: Some(rel(ev.temperature_j, d.temperature_j) <= 0.05),
-        },
+        row("φ_ℓ of the cluster", phi, fixed3, "within 10 %", rel(phi.0, phi.1) <= 0.10),
+        row("cluster fraction", fraction, fixed3, "within 0.05", (fraction.0 - fraction.1).abs() <= 0.05),
+        row("T_g (J)", temperature, sci4, "within 5 %", rel(temperature.0, temperature.1) <= 0.05),
     ];
     let ks = ks_two_sample(&ev.z_sample_m, &d.z_sample_m, 0.05)?;
     rows.push(AgreementRow {
@@ -281,13 +270,8 @@ pub fn agreement(ev: &WindowObservables, dem: &[WindowObservables]) -> Result<Ve
         rule: "D ≤ the DEM seed-to-seed D".into(),
         holds: seed_d.map(|s| ks.d <= s.d),
     });
-    rows.push(AgreementRow {
-        quantity: "piston power, both (W)",
-        event: format!("{:.4e}", ev.total_power_w()),
-        dem: format!("{:.4e}", d.total_power_w()),
-        rule: "within 5 %".into(),
-        holds: Some(rel(ev.total_power_w(), d.total_power_w()) <= 0.05),
-    });
+    let power = (ev.total_power_w(), d.total_power_w());
+    rows.push(row("piston power, both (W)", power, sci4, "within 5 %", rel(power.0, power.1) <= 0.05));
     let impact = |quantity: &'static str, f: fn(&WindowObservables) -> f64| {
         let spread = dem.get(1).map(|d1| (f(d1) - f(d)).abs());
         AgreementRow {

@@ -28,11 +28,9 @@ pub mod predict;
 use std::cell::OnceCell;
 
 use nalgebra::{Quaternion, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use crate::model::contact::ContactTable;
-use crate::model::particles::random_placement;
+use crate::model::particles::seeded_start;
 use crate::model::{
     AccelerationField, CellMotion, Engine, EngineError, EngineKind, GrainInit, Grains, ImpactEvent,
     PartitionAxis, SimConfig, WallContact, WallFrame, WallId, Walls,
@@ -196,10 +194,7 @@ impl EventEngine {
     /// Validates the configuration (the soft-sphere engine's validation) and places the
     /// grains at random with the same seeded placement as the soft-sphere engine.
     pub fn new(config: SimConfig) -> Result<Self, EngineError> {
-        config.validate()?;
-        let walls = Walls::from_config(&config.cell);
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let init = random_placement(&config, &walls, &mut rng)?;
+        let (walls, init) = seeded_start(&config)?;
         Self::build(config, walls, &init)
     }
 

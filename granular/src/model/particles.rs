@@ -98,6 +98,16 @@ impl Grains {
     }
 }
 
+/// Validates `config`, builds its walls and places its grains with [`random_placement`] seeded
+/// by `config.seed`: how both engines start, so a seed gives the same grains in either.
+pub fn seeded_start(config: &SimConfig) -> Result<(Walls, Vec<GrainInit>), EngineError> {
+    config.validate()?;
+    let walls = Walls::from_config(&config.cell);
+    let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(config.seed);
+    let init = random_placement(config, &walls, &mut rng)?;
+    Ok((walls, init))
+}
+
 /// Random sequential placement of non-overlapping grains at rest (PHYSICS.md §1.8), between
 /// the pistons' t = 0 positions and clear of partitions, larger species first. Deterministic
 /// for a given RNG. A gap of 0.1% of the contact distance is kept so no contact starts

@@ -10,7 +10,6 @@
 //! (the warm-ups are whole drive periods) and the gravity profile starts again.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -144,9 +143,8 @@ impl CaseSetup {
     }
 
     fn gravity(&self) -> Result<Box<dyn AccelerationField>, StudyError> {
-        let [field, _] =
-            self.plan.gravity_fields().map_err(|e| StudyError::invalid("gravity", 0.0, &format!("{e:#}")))?;
-        Ok(field)
+        let field = self.plan.gravity.build(self.plan.config.seed);
+        Ok(Box::new(field.map_err(|e| StudyError::invalid("gravity", 0.0, &e.to_string()))?))
     }
 
     /// Warms the case up from its seeded placement with the event engine; `progress` gets
@@ -176,14 +174,14 @@ impl CaseSetup {
 
     /// An engine of `kind` started from `state`, with the case's gravity.
     pub fn engine_from(&self, kind: EngineKind, state: &StoredState) -> Result<Box<dyn Engine>, StudyError> {
-        if state.config_hash != self.state_hash_key() || state.case != self.case.name {
+        let key = self.state_hash_key();
+        if state.config_hash != key || state.case != self.case.name {
             return Err(StudyError::Invalid {
                 field: "stored state".into(),
                 value: format!("{} {}", state.case, state.config_hash),
                 reason: format!(
-                    "was made for another configuration than {} {} (warm it up again: bench --case {} --warm-up)",
+                    "was made for another configuration than {} {key} (warm it up again: bench --case {} --warm-up)",
                     self.case.name,
-                    self.state_hash_key(),
                     self.case.name
                 ),
             });
@@ -259,15 +257,12 @@ pub fn run_window(
     window_s: Option<f64>,
 ) -> Result<super::window::WindowObservables, StudyError> {
     let mut e = setup.engine_from(kind, state)?;
-    let t0 = Instant::now();
-    let mut w = super::window::measure_window(
+    super::window::measure_window(
         e.as_mut(),
         &setup.plan.config.cell,
         setup.falcon(),
         window_s.unwrap_or(setup.case.window_s),
-    )?;
-    w.wall_s = t0.elapsed().as_secs_f64();
-    Ok(w)
+    )
 }
 
 #[cfg(test)]

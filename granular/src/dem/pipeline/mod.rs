@@ -30,8 +30,6 @@ mod walls;
 mod tests;
 
 use nalgebra::Vector3;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use self::forces::{ForceScratch, Load};
 use self::gravity::GravityCache;
@@ -40,7 +38,7 @@ use super::verlet::NeighborList;
 use crate::model::config::{Integrator, SimConfig};
 use crate::model::contact::{reference_speed_mps, ContactTable};
 use crate::model::error::EngineError;
-use crate::model::particles::{random_placement, GrainInit, Grains};
+use crate::model::particles::{seeded_start, GrainInit, Grains};
 use crate::model::walls::{for_each_wall_contact, WallFrame, Walls};
 use crate::model::{AccelerationField, ImpactEvent, NoGravity, WallContact};
 
@@ -138,10 +136,7 @@ impl std::fmt::Debug for SoftSphereEngine {
 impl SoftSphereEngine {
     /// Validates the configuration and places the grains at random (seeded).
     pub fn new(config: SimConfig) -> Result<Self, EngineError> {
-        config.validate()?;
-        let walls = Walls::from_config(&config.cell);
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let init = random_placement(&config, &walls, &mut rng)?;
+        let (walls, init) = seeded_start(&config)?;
         Self::build(config, walls, &init)
     }
 

@@ -2,7 +2,8 @@
 
 #![allow(clippy::unwrap_used)]
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::model::contact::contact_force;

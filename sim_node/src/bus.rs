@@ -299,6 +299,7 @@ fn apply_wire(inst: &mut Instrument, c: &WireCommand, fan: &mut Fanout) -> Resul
             accepted: false,
             reason: format!("piston = {}: unknown piston code (0 bottom, 1 top, 2 both)", c.piston),
             effective_t_s: inst.time_s(),
+            received_t_s: inst.time_s(),
         };
         fan.output(Output::Ack(ack.clone()))?;
         return Ok(ack);
@@ -326,6 +327,7 @@ fn reject_malformed(
         accepted: false,
         reason: format!("malformed {what} ({} bytes): {e}", cdr.len()),
         effective_t_s: inst.time_s(),
+        received_t_s: inst.time_s(),
     };
     fan.output(Output::Ack(ack.clone()))?;
     Ok(ack)

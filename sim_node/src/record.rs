@@ -303,7 +303,8 @@ fn encode_drive_state(
     message(TopicKey::DriveState, t_s, &msg)
 }
 
-/// A command's acknowledgement (CommandAck), logged at its effective time.
+/// A command's acknowledgement (CommandAck), logged when the command was received (its
+/// effective time is a field): a recording stays in time order whatever a sender asks for.
 fn encode_ack(a: &DriveAck) -> Result<Encoded> {
     let msg = CommandAck {
         id: a.id,
@@ -311,7 +312,7 @@ fn encode_ack(a: &DriveAck) -> Result<Encoded> {
         reason: a.reason.clone(),
         effective_time: ros_time(a.effective_t_s),
     };
-    message(TopicKey::DriveAck, a.effective_t_s, &msg)
+    message(TopicKey::DriveAck, a.received_t_s, &msg)
 }
 
 /// Science telemetry (ScienceTelemetry): KS statistics, regime, cluster, compartments.

@@ -152,11 +152,42 @@ impl Segment {
 /// (s′ = s″ = 0 at both ends). A new target that arrives while a ramp runs is queued: its
 /// ramp starts when the running one ends, so the motion stays C² whatever the command
 /// timing. Without a ramp it is the plain z_rest + A sin(2πft + φ).
+///
+/// A stop ([`PistonDrive::stop`]) does not queue: it drops the ramps that have not started
+/// and fades the motion there is to rest, z = z_rest + (1 − s(v))·(z_running(t) − z_rest)
+/// over its own ramp, which keeps z, z' and z'' continuous whatever is running.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PistonDrive {
     z_rest_m: f64,
     /// Segments in time order; never empty. The first is the one active now.
     segments: Vec<Segment>,
+    /// A stop's fade to rest, while it runs (the last segment, at rest, starts at its end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fade: Option<Fade>,
+}
+
+/// A stop's fade: from `t0_s` over `ramp_s` the motion is scaled by 1 − s((t − t0)/T).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct Fade {
+    t0_s: f64,
+    ramp_s: f64,
+}
+
+impl Fade {
+    fn end_s(&self) -> f64 {
+        self.t0_s + self.ramp_s
+    }
+
+    fn covers(&self, t_s: f64) -> bool {
+        t_s >= self.t0_s && t_s < self.end_s()
+    }
+
+    /// The fade factor g = 1 − s(v) and its first two time derivatives.
+    fn factor(&self, t_s: f64) -> (f64, f64, f64) {
+        let u = ((t_s - self.t0_s) / self.ramp_s).clamp(0.0, 1.0);
+        let (s, ds, dds, _) = smootherstep(u);
+        (1.0 - s, -ds / self.ramp_s, -dds / (self.ramp_s * self.ramp_s))
+    }
 }
 
 fn smootherstep(u: f64) -> (f64, f64, f64, f64) {
@@ -176,6 +207,7 @@ impl PistonDrive {
         PistonDrive {
             z_rest_m,
             segments: vec![Segment { from: setting, to: setting, t0_s: 0.0, ramp_s: 0.0, theta0_rad: 0.0 }],
+            fade: None,
         }
     }
 
@@ -201,7 +233,10 @@ impl PistonDrive {
 
     /// Progress in [0, 1] of the ramp active at `t_s` (1 when idle).
     pub fn ramp_progress(&self, t_s: f64) -> f64 {
-        self.segment(t_s).progress(t_s)
+        match self.fade {
+            Some(f) if f.covers(t_s) => ((t_s - f.t0_s) / f.ramp_s).clamp(0.0, 1.0),
+            _ => self.segment(t_s).progress(t_s),
+        }
     }
 
     /// Time at which the last queued ramp ends (s).
@@ -211,11 +246,31 @@ impl PistonDrive {
 
     /// Instantaneous (A, f, φ) at `t_s`.
     pub fn setting_at(&self, t_s: f64) -> DriveSetting {
-        self.segment(t_s).setting_at(t_s)
+        let mut s = self.segment(t_s).setting_at(t_s);
+        if let Some(f) = self.fade.filter(|f| f.covers(t_s)) {
+            s.amplitude_m *= f.factor(t_s).0;
+        }
+        s
     }
 
     /// Position, velocity and acceleration at `t_s`, exact (analytic derivatives).
     pub fn kinematics(&self, t_s: f64) -> Kinematics1d {
+        let k = self.segment_kinematics(t_s);
+        let Some(f) = self.fade.filter(|f| f.covers(t_s)) else {
+            return k;
+        };
+        // z = z_rest + g w with w = z_running − z_rest: (g w)'' = g w'' + 2 g' w' + g'' w.
+        let (g, g1, g2) = f.factor(t_s);
+        let w = k.z_m - self.z_rest_m;
+        Kinematics1d {
+            z_m: self.z_rest_m + g * w,
+            v_mps: g * k.v_mps + g1 * w,
+            a_mps2: g * k.a_mps2 + 2.0 * g1 * k.v_mps + g2 * w,
+        }
+    }
+
+    /// The segments' motion at `t_s`, without a stop's fade.
+    fn segment_kinematics(&self, t_s: f64) -> Kinematics1d {
         let seg = self.segment(t_s);
         let (theta, dtheta, ddtheta) = seg.carrier(t_s);
         let u = seg.progress(t_s);
@@ -252,9 +307,7 @@ impl PistonDrive {
     /// (≥ `t_s`): the drive of a piston that must start together with the other one, which has
     /// a longer queue. Until then the drive does what it did.
     pub fn retarget_after(&mut self, t_s: f64, not_before_s: f64, target: DriveSetting, ramp_s: f64) -> f64 {
-        // Forget segments that were superseded before t_s.
-        let active = self.segments.iter().rposition(|s| s.t0_s <= t_s).unwrap_or(0);
-        self.segments.drain(..active);
+        self.forget_before(t_s);
         let last = *self.last();
         let start = t_s.max(not_before_s).max(last.end_s());
         let (theta, ..) = last.carrier(start);
@@ -269,18 +322,91 @@ impl PistonDrive {
         start
     }
 
+    /// Forgets the segments superseded before `t_s`, and a fade that has ended.
+    fn forget_before(&mut self, t_s: f64) {
+        let active = self.segments.iter().rposition(|s| s.t0_s <= t_s).unwrap_or(0);
+        self.segments.drain(..active);
+        if self.fade.is_some_and(|f| f.end_s() <= t_s) {
+            self.fade = None;
+        }
+    }
+
+    /// Whether a ramp or a stop's fade is running or queued at `t_s`.
+    pub fn is_ramping(&self, t_s: f64) -> bool {
+        self.pending_ramps(t_s) > 0
+    }
+
+    /// Stops the drive from `t_s`: every ramp that has not started is dropped, and the drive
+    /// comes to rest (`target`, whose amplitude is 0) over `ramp_s` (> 0). If nothing is
+    /// running or queued, this is [`PistonDrive::retarget`]; otherwise the motion there is
+    /// (a running ramp included) is faded out, so z, z' and z'' stay continuous. Returns the
+    /// time the stop starts: `t_s`.
+    pub fn stop(&mut self, t_s: f64, target: DriveSetting, ramp_s: f64) -> f64 {
+        debug_assert!(target.amplitude_m == 0.0, "a stop ends at rest, not at A = {}", target.amplitude_m);
+        debug_assert!(ramp_s > 0.0, "a stop needs a ramp, not {ramp_s} s");
+        if !self.is_ramping(t_s) {
+            return self.retarget(t_s, target, ramp_s);
+        }
+        self.forget_before(t_s);
+        if let Some(f) = self.fade {
+            // Already fading: the fade goes on; the setting at rest becomes the new one.
+            let rest = self.segments.len() - 1;
+            self.segments[rest].from = target;
+            self.segments[rest].to = target;
+            return f.t0_s.max(t_s);
+        }
+        // Ramps queued behind the running one never start.
+        self.segments.retain(|s| s.t0_s <= t_s);
+        let fade = Fade { t0_s: t_s, ramp_s };
+        let (theta, ..) = self.last().carrier(fade.end_s());
+        self.segments.push(Segment {
+            from: target,
+            to: target,
+            t0_s: fade.end_s(),
+            ramp_s: 0.0,
+            theta0_rad: theta,
+        });
+        self.fade = Some(fade);
+        t_s
+    }
+
     /// An upper bound of |z''(t)| (m/s²) over all time, ramps included: with
     /// z = A(t) sin Θ(t), |z''| ≤ |A''| + 2|A'||Θ'| + A(|Θ''| + Θ'²), and over a ramp of length
     /// T the smootherstep gives |s'| ≤ 15/8, |s''| ≤ 10/√3 (≈ 5.774), so |A'| ≤ 15ΔA/(8T),
     /// |A''| ≤ 5.774ΔA/T², Θ' ≤ 2π f_max + 15|Δφ|/(8T), |Θ''| ≤ 2π·15|Δf|/(8T) + 5.774|Δφ|/T².
     /// The event-driven engine uses it to step collision predictions safely.
+    ///
+    /// During a stop's fade z'' = g w'' + 2 g' w' + g'' w with |g| ≤ 1, |g'| ≤ 15/(8T),
+    /// |g''| ≤ 10/(√3 T²), |w| ≤ A_max and |w'| ≤ |A'| + A Θ'.
     pub fn acceleration_bound_mps2(&self) -> f64 {
-        self.segments.iter().map(|s| ramp_acceleration_bound_mps2(s.from, s.to, s.ramp_s)).fold(0.0, f64::max)
+        let running = self
+            .segments
+            .iter()
+            .map(|s| ramp_acceleration_bound_mps2(s.from, s.to, s.ramp_s))
+            .fold(0.0, f64::max);
+        let Some(f) = self.fade else {
+            return running;
+        };
+        let speed =
+            self.segments.iter().map(|s| ramp_speed_bound_mps(s.from, s.to, s.ramp_s)).fold(0.0, f64::max);
+        let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
+        running + 2.0 * s1 / f.ramp_s * speed + s2 / (f.ramp_s * f.ramp_s) * self.max_excursion_m()
     }
 
-    /// Ramps queued or running at `t_s` (segments that have not ended yet).
+    /// Ramps queued or running at `t_s` (segments that have not ended yet, and a stop's fade).
     pub fn pending_ramps(&self, t_s: f64) -> usize {
-        self.segments.iter().filter(|s| s.ramp_s > 0.0 && s.end_s() > t_s).count()
+        match self.fade.filter(|f| f.end_s() > t_s) {
+            // The motion under the fade is the fade's; count what is queued behind it.
+            Some(f) => 1 + self.segments.iter().filter(|s| s.ramp_s > 0.0 && s.t0_s >= f.end_s()).count(),
+            // A ramp cut short by the next segment (a stop's rest) ends where that one starts.
+            None => (0..self.segments.len())
+                .filter(|&k| {
+                    let s = &self.segments[k];
+                    let end = self.segments.get(k + 1).map_or(s.end_s(), |next| s.end_s().min(next.t0_s));
+                    s.ramp_s > 0.0 && end > t_s
+                })
+                .count(),
+        }
     }
 
     /// Largest |z − z_rest| the drive reaches, now or after its queued ramps.
@@ -310,6 +436,20 @@ fn ramp_acceleration_bound_mps2(from: DriveSetting, to: DriveSetting, ramp_s: f6
         return f64::INFINITY;
     }
     a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1)
+}
+
+/// An upper bound of |z'| (m/s) while a drive ramps from `from` to `to` over `ramp_s` and
+/// after: |z'| ≤ |A'| + A Θ' (see [`ramp_acceleration_bound_mps2`]).
+fn ramp_speed_bound_mps(from: DriveSetting, to: DriveSetting, ramp_s: f64) -> f64 {
+    let s1 = 15.0 / 8.0;
+    let a_max = from.amplitude_m.abs().max(to.amplitude_m.abs());
+    let mut theta1 = 2.0 * std::f64::consts::PI * from.frequency_hz.abs().max(to.frequency_hz.abs());
+    let mut a1 = 0.0;
+    if ramp_s > 0.0 {
+        a1 = s1 * (to.amplitude_m - from.amplitude_m).abs() / ramp_s;
+        theta1 += s1 * (to.phase_rad - from.phase_rad).abs() / ramp_s;
+    }
+    a1 + a_max * theta1
 }
 
 /// Where every wall is at one instant, and how fast it moves.
@@ -685,6 +825,58 @@ mod tests {
         }
         assert!(worst_v < 1e-5, "worst relative error of v: {worst_v:e}");
         assert!(worst_a < 1e-5, "worst relative error of a: {worst_a:e}");
+    }
+
+    #[test]
+    fn a_stop_during_a_ramp_fades_to_rest_continuously_with_true_derivatives() {
+        // The ramp runs from T0 over 0.3 s with another queued behind it; a stop at T0 + 0.1
+        // over 0.05 s drops the queued one and fades the running motion out: continuous in z,
+        // v, a at both ends, v and a the derivatives of z (central differences), at rest
+        // after, and inside the acceleration bound the event-driven engine relies on. The
+        // fade's jerk reaches 60·A/T³ ≈ 2.4·10³ m/s³ at its ends, hence the looser jerk bound.
+        let mut d = ramped();
+        d.retarget(T0, setting(0.004, 15.0, PI / 2.0), 0.2);
+        let before = d.clone();
+        let (t_stop, ramp) = (T0 + 0.1, 0.05);
+        assert_eq!(d.stop(t_stop, setting(0.0, 15.0, PI / 2.0), ramp), t_stop);
+        assert_eq!(d.settled_at_s(), t_stop + ramp);
+        assert_eq!(d.pending_ramps(t_stop), 1);
+        assert_eq!(d.target(), setting(0.0, 15.0, PI / 2.0));
+        let mut bad = Vec::new();
+        for (t_c, a, b) in [(t_stop, &before, &d), (t_stop + ramp, &d, &d)] {
+            for eps in [1e-7, 1e-8] {
+                let (x, y) = (a.kinematics(t_c - eps), b.kinematics(t_c + eps));
+                if (x.z_m - y.z_m).abs() > 2.0 * eps * V_BOUND + 1e-15
+                    || (x.v_mps - y.v_mps).abs() > 2.0 * eps * A_BOUND + 1e-12
+                    || (x.a_mps2 - y.a_mps2).abs() > 2.0 * eps * 1e5 + 1e-10
+                {
+                    bad.push(format!("t = {t_c} ± {eps:e}: {x:?} vs {y:?}"));
+                }
+            }
+        }
+        assert!(bad.is_empty(), "{bad:#?}");
+        let h = 1e-6;
+        let bound = d.acceleration_bound_mps2();
+        for k in 1..500 {
+            let t = t_stop + ramp * f64::from(k) / 500.0;
+            let (m, c, p) = (d.kinematics(t - h), d.kinematics(t), d.kinematics(t + h));
+            assert!(((p.z_m - m.z_m) / (2.0 * h) - c.v_mps).abs() < 1e-6, "v at {t}");
+            assert!(((p.v_mps - m.v_mps) / (2.0 * h) - c.a_mps2).abs() < 1e-3, "a at {t}");
+            assert!(c.a_mps2.abs() <= bound, "|a| = {} above the bound {bound} at {t}", c.a_mps2);
+            assert!(d.setting_at(t).amplitude_m <= 0.005, "{:?}", d.setting_at(t));
+        }
+        for t in [t_stop + ramp, t_stop + ramp + 0.3, T0 + 1.0] {
+            assert_eq!(d.kinematics(t), Kinematics1d { z_m: Z_REST, v_mps: 0.0, a_mps2: 0.0 }, "t = {t}");
+        }
+        // Before the stop nothing changed.
+        for k in 0..100 {
+            let t = T0 + 0.1 * f64::from(k) / 100.0;
+            assert_eq!(d.kinematics(t), before.kinematics(t));
+        }
+        // A command after the stop starts from rest when the stop ends.
+        let start = d.retarget(t_stop + 0.01, setting(0.002, 15.0, 0.0), 0.1);
+        assert_eq!(start, t_stop + ramp);
+        assert!(d.kinematics(start + 0.05).z_m != Z_REST);
     }
 
     #[test]

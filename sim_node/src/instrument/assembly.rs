@@ -320,7 +320,7 @@ mod tests {
             Output::CameraFrame { view, t_s, .. } => (format!("camera/{view:?}"), *t_s),
             Output::Gravity { t_s, .. } => ("gravity".into(), *t_s),
             Output::DriveState { t_s, .. } => ("drive_state".into(), *t_s),
-            Output::Ack(a) => ("ack".into(), a.effective_t_s),
+            Output::Ack(a) => ("ack".into(), a.received_t_s),
             Output::Science(s) => ("science".into(), s.t_s),
             Output::Diagnostics { t_s, .. } => ("diagnostics".into(), *t_s),
         }

@@ -88,11 +88,24 @@ pub struct CommandAck {
     pub reason: String,
     /// Simulated time at which it took effect (or was rejected) (s).
     pub effective_t_s: f64,
+    /// Simulated time at which the twin received it (s): when the ack is sent and logged, so
+    /// a recording stays in time order whatever effective time a command asks for.
+    pub received_t_s: f64,
 }
 
 /// Most ramps that may be queued or running at once; a command beyond is rejected (a flood
 /// of ramped commands would otherwise queue without bound).
 pub const MAX_PENDING_RAMPS: usize = 16;
+
+/// Longest time ahead that queued ramps may reach (s): a command whose ramp would end later
+/// than this after its arrival is refused, so no sender can lock the drive for hours (16
+/// ramps of 600 s would have). A stop is never refused for the queue ([`is_stop`]).
+pub const MAX_QUEUED_S: f64 = 600.0;
+
+/// How far above the motor envelope a stop's ramp may take the peak |z''|, when the motion it
+/// stops is at the envelope itself (s). Any smooth fade of a motion at the envelope overshoots
+/// it by a little (≈ 40√2·A/(ωT³)); 1 % is reached with a stop of about 90 ms at 10 mm, 32 Hz.
+pub const STOP_ACCELERATION_MARGIN: f64 = 0.01;
 
 /// Limits of the piston motors. The thesis gives the Falcon motor's range (f 1–60 Hz, A up to
 /// 2.5 mm, Ch.1 §1.5) and no SpaceGrains numbers; these defaults are the twin's assumptions:
@@ -208,6 +221,17 @@ pub struct Accepted {
     pub ramp_s: f64,
     /// When the ramp starts (s): now, or when the queued ramps of the moved pistons end.
     pub start_s: f64,
+    /// A stop ([`is_stop`]): it clears the queue and fades the motion to rest from now.
+    pub stop: bool,
+}
+
+/// Whether a command is the drive's safe command, a stop: both pistons to amplitude 0. A
+/// stop is never refused for the queue: it drops every ramp that has not started and brings
+/// the pistons to rest from the moment it arrives, fading out whatever runs (z, z', z''
+/// continuous). Its own numbers are checked as any command's; with `ramp_s = 0` (the
+/// shortest ramp) nothing else can refuse it.
+pub fn is_stop(cmd: &DriveCommand) -> bool {
+    cmd.piston == PistonSel::Both && cmd.amplitude_m == 0.0
 }
 
 fn check_finite(field: CommandField, name: &str, v: f64) -> Result<(), Refusal> {
@@ -335,21 +359,120 @@ pub fn validate(
             .into_iter()
             .filter_map(|(m, name, d, to)| m.then_some((name, d, to)))
             .collect();
+    // A stop fades what runs or is queued, unless the drives already head for its setting
+    // with nothing queued behind (then it changes nothing, as any command repeated).
+    let stop = is_stop(cmd)
+        && moved
+            .iter()
+            .any(|(_, d, to)| d.is_ramping(t_s) && !(d.pending_ramps(t_s) == 1 && d.target() == *to));
+    check_common_frequency(cmd, envelope, &[("bottom", tb), ("top", tt)])?;
+    let (start_s, ramp_s) = if stop {
+        (t_s, resolve_stop_ramp(cmd.ramp_s, &moved, t_s, envelope)?)
+    } else {
+        if !is_stop(cmd) {
+            check_queue(&moved, t_s)?;
+        }
+        let start_s = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
+        let ramp_s = resolve_ramp(cmd.ramp_s, &moved, t_s, start_s, envelope, is_stop(cmd))?;
+        if !is_stop(cmd) && start_s + ramp_s - t_s > MAX_QUEUED_S {
+            return refuse(
+                F::Queue,
+                format!(
+                    "ramp_s = {}: queued behind ramps that end at t = {start_s:.3} s, it would end {:.1} s \
+                     from now, beyond the drive's queue of {MAX_QUEUED_S} s: wait, or stop the drive",
+                    num(cmd.ramp_s),
+                    start_s + ramp_s - t_s
+                ),
+            );
+        }
+        (start_s, ramp_s)
+    };
+    if limits.motion == CellMotion::OpposedPistons {
+        check_geometry(cmd, limits, bottom, top, tb, tt)?;
+    }
+    Ok(Accepted { bottom: moves_b.then_some(tb), top: moves_t.then_some(tt), ramp_s, start_s, stop })
+}
+
+/// At most [`MAX_PENDING_RAMPS`] ramps may be running or queued on a piston a command moves.
+fn check_queue(moved: &[(&str, &PistonDrive, DriveSetting)], t_s: f64) -> Result<(), Refusal> {
     let pending = moved.iter().map(|(_, d, _)| d.pending_ramps(t_s)).max().unwrap_or(0);
     if pending >= MAX_PENDING_RAMPS {
         let last = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
         return refuse(
-            F::Queue,
-            format!("{pending} ramps are already queued (the last ends at t = {last:.3} s): wait for them"),
+            CommandField::Queue,
+            format!(
+                "{pending} ramps are already queued (the last ends at t = {last:.3} s): wait for them, \
+                 or stop the drive"
+            ),
         );
     }
-    check_common_frequency(cmd, envelope, &[("bottom", tb), ("top", tt)])?;
-    let start_s = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
-    let ramp_s = resolve_ramp(cmd.ramp_s, &moved, t_s, start_s, envelope)?;
-    if limits.motion == CellMotion::OpposedPistons {
-        check_geometry(cmd, limits, bottom, top, tb, tt)?;
+    Ok(())
+}
+
+/// The ramp of a stop that fades running or queued motion out ([`PistonDrive::stop`]): the
+/// explicit one, or for 0 the shortest whole number of milliseconds, whose peak |z''| stays
+/// within the envelope (the share [`RAMP_0_ACCELERATION_SHARE`] first, then the envelope
+/// plus [`STOP_ACCELERATION_MARGIN`]).
+fn resolve_stop_ramp(
+    ramp_s: f64,
+    moved: &[(&str, &PistonDrive, DriveSetting)],
+    t_s: f64,
+    envelope: &MotorEnvelope,
+) -> Result<f64, Refusal> {
+    let peak = |ramp: f64| {
+        moved.iter().map(|(_, d, to)| stop_peak_acceleration_mps2(d, t_s, *to, ramp)).fold(0.0_f64, f64::max)
+    };
+    let limit = (1.0 + STOP_ACCELERATION_MARGIN) * envelope.max_acceleration_mps2;
+    if ramp_s > 0.0 {
+        let p = peak(ramp_s);
+        if p > limit {
+            return refuse(
+                CommandField::Ramp,
+                format!(
+                    "ramp_s = {ramp_s}: stopping the pistons this fast needs {p:.1} m/s², beyond the motor \
+                     envelope ({} m/s²): ramp more slowly, or give 0 for the shortest stop",
+                    envelope.max_acceleration_mps2
+                ),
+            );
+        }
+        return Ok(ramp_s);
     }
-    Ok(Accepted { bottom: moves_b.then_some(tb), top: moves_t.then_some(tt), ramp_s, start_s })
+    let max_ms = (envelope.max_ramp_s / MIN_RAMP_S).floor() as u64;
+    for share in [RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2, limit] {
+        if let Some(ms) = shortest_ms(max_ms, |ms| peak(ms as f64 * MIN_RAMP_S) <= share) {
+            return Ok(ms as f64 * MIN_RAMP_S);
+        }
+    }
+    refuse(
+        CommandField::Ramp,
+        format!(
+            "ramp_s = 0: no stop up to {} s keeps the pistons within the motor envelope ({} m/s²)",
+            envelope.max_ramp_s, envelope.max_acceleration_mps2
+        ),
+    )
+}
+
+/// The smallest whole number of milliseconds in 1 ..= `max_ms` for which `fits` holds, assuming
+/// that it holds for every longer one once it holds: doubling until one fits, then bisecting
+/// between the last that did not and the first that did.
+fn shortest_ms(max_ms: u64, fits: impl Fn(u64) -> bool) -> Option<u64> {
+    let mut hi = 1_u64;
+    while !fits(hi) {
+        if hi >= max_ms {
+            return None;
+        }
+        hi = (hi * 2).min(max_ms);
+    }
+    let mut lo = hi / 2; // does not fit (or is 0)
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if fits(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(hi)
 }
 
 /// The frequency is common: a piston the command does not address runs at it too.
@@ -383,6 +506,7 @@ fn resolve_ramp(
     t_s: f64,
     start_s: f64,
     envelope: &MotorEnvelope,
+    stop: bool,
 ) -> Result<f64, Refusal> {
     let worst = |ramp: f64| {
         moved
@@ -390,9 +514,11 @@ fn resolve_ramp(
             .map(|(name, d, to)| (*name, ramp_peak_acceleration_mps2(d, t_s, start_s, *to, ramp)))
             .fold(("", 0.0_f64), |w, p| if p.1 > w.1 { p } else { w })
     };
+    // A stop may take the envelope's margin (see [`STOP_ACCELERATION_MARGIN`]).
+    let margin = if stop { 1.0 + STOP_ACCELERATION_MARGIN } else { 1.0 };
     if ramp_s > 0.0 {
         let (name, peak) = worst(ramp_s);
-        if peak > envelope.max_acceleration_mps2 {
+        if peak > margin * envelope.max_acceleration_mps2 {
             return refuse(
                 CommandField::Ramp,
                 format!(
@@ -407,34 +533,23 @@ fn resolve_ramp(
     if moved.iter().all(|(_, d, to)| d.target() == *to) {
         return Ok(0.0);
     }
-    let limit = RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2;
-    let fits = |ms: u64| worst(ms as f64 * MIN_RAMP_S).1 <= limit;
-    // Whole milliseconds: double until a ramp fits, then bisect between the last that did not
-    // and the first that did.
     let max_ms = (envelope.max_ramp_s / MIN_RAMP_S).floor() as u64;
-    let mut hi = 1_u64;
-    while !fits(hi) {
-        if hi >= max_ms {
-            return refuse(
-                CommandField::Ramp,
-                format!(
-                    "ramp_s = 0: no ramp up to {} s keeps this change within the motor envelope ({} m/s²)",
-                    envelope.max_ramp_s, envelope.max_acceleration_mps2
-                ),
-            );
-        }
-        hi = (hi * 2).min(max_ms);
+    let mut limits = vec![RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2];
+    if stop {
+        limits.push(margin * envelope.max_acceleration_mps2);
     }
-    let mut lo = hi / 2; // does not fit (or is 0)
-    while hi - lo > 1 {
-        let mid = lo + (hi - lo) / 2;
-        if fits(mid) {
-            hi = mid;
-        } else {
-            lo = mid;
+    for limit in limits {
+        if let Some(ms) = shortest_ms(max_ms, |ms| worst(ms as f64 * MIN_RAMP_S).1 <= limit) {
+            return Ok(ms as f64 * MIN_RAMP_S);
         }
     }
-    Ok(hi as f64 * MIN_RAMP_S)
+    refuse(
+        CommandField::Ramp,
+        format!(
+            "ramp_s = 0: no ramp up to {} s keeps this change within the motor envelope ({} m/s²)",
+            envelope.max_ramp_s, envelope.max_acceleration_mps2
+        ),
+    )
 }
 
 /// During a ramp each amplitude stays between its start and end values; require the worst
@@ -505,13 +620,26 @@ fn ramp_peak_acceleration_mps2(
         .fold(0.0, f64::max)
 }
 
+/// Largest |z''| of `drive` over a stop at `t_s` to rest at `to` over `ramp_s` (sampled at
+/// 2049 points, as [`ramp_peak_acceleration_mps2`]).
+fn stop_peak_acceleration_mps2(drive: &PistonDrive, t_s: f64, to: DriveSetting, ramp_s: f64) -> f64 {
+    let mut d = drive.clone();
+    let start = d.stop(t_s, to, ramp_s);
+    const SAMPLES: u32 = 2048;
+    (0..=SAMPLES)
+        .map(|k| d.kinematics(start + ramp_s * f64::from(k) / f64::from(SAMPLES)).a_mps2.abs())
+        .fold(0.0, f64::max)
+}
+
 /// Applies an accepted command to the drives it moves, at `t_s` (the time it was validated).
 pub fn execute(a: &Accepted, t_s: f64, bottom: &mut PistonDrive, top: &mut PistonDrive) {
-    if let Some(to) = a.bottom {
-        bottom.retarget_after(t_s, a.start_s, to, a.ramp_s);
-    }
-    if let Some(to) = a.top {
-        top.retarget_after(t_s, a.start_s, to, a.ramp_s);
+    for (to, d) in [(a.bottom, bottom), (a.top, top)] {
+        let Some(to) = to else { continue };
+        if a.stop {
+            d.stop(t_s, to, a.ramp_s);
+        } else {
+            d.retarget_after(t_s, a.start_s, to, a.ramp_s);
+        }
     }
 }
 
@@ -544,9 +672,17 @@ pub fn apply(cmd: &DriveCommand, engine: &mut dyn Engine, envelope: &MotorEnvelo
         Ok(a) => {
             let walls = engine.walls_mut();
             execute(&a, t, &mut walls.bottom, &mut walls.top);
-            CommandAck { id: cmd.id, accepted: true, reason: String::new(), effective_t_s: a.start_s }
+            CommandAck {
+                id: cmd.id,
+                accepted: true,
+                reason: String::new(),
+                effective_t_s: a.start_s,
+                received_t_s: t,
+            }
         }
-        Err(r) => CommandAck { id: cmd.id, accepted: false, reason: r.reason, effective_t_s: t },
+        Err(r) => {
+            CommandAck { id: cmd.id, accepted: false, reason: r.reason, effective_t_s: t, received_t_s: t }
+        }
     }
 }
 
@@ -570,6 +706,7 @@ pub fn apply_wire(
             accepted: false,
             reason: format!("piston = {piston_code}: unknown piston code (0 bottom, 1 top, 2 both)"),
             effective_t_s: engine.time_s(),
+            received_t_s: engine.time_s(),
         };
     };
     let phase_rad = if phase_rad.is_nan() { None } else { Some(phase_rad) };
@@ -849,7 +986,10 @@ mod tests {
         let z_before = (e.walls().bottom.kinematics(t).z_m, e.walls().top.kinematics(t).z_m);
         let c = DriveCommand { id: 42, ..cmd(PistonSel::Both, 0.003, 12.0, Some(0.5), 0.2) };
         let ack = apply(&c, &mut e, &env);
-        assert_eq!(ack, CommandAck { id: 42, accepted: true, reason: String::new(), effective_t_s: t });
+        assert_eq!(
+            ack,
+            CommandAck { id: 42, accepted: true, reason: String::new(), effective_t_s: t, received_t_s: t }
+        );
         let target = DriveSetting { amplitude_m: 0.003, frequency_hz: 12.0, phase_rad: 0.5 };
         let w = e.walls();
         assert_eq!((w.bottom.target(), w.top.target()), (target, target));
@@ -904,5 +1044,138 @@ mod tests {
         assert_eq!(PistonSel::from_code(3), None);
         assert_eq!(PistonSel::from_code(7), None);
         assert_eq!(PistonSel::from_code(255), None);
+    }
+}
+
+#[cfg(test)]
+mod queue_tests {
+    //! The queue's limits and the safe command (docs/ICD.md "Commands accepted by the twin"):
+    //! the queue holds at most 16 ramps and 600 s; a stop is never refused for the queue, drops
+    //! what has not started and fades what runs to rest, with z, z' and z'' continuous.
+    use super::*;
+    use granular::{CellPreset, EngineError, SoftSphereEngine};
+
+    type TestResult = Result<(), EngineError>;
+
+    fn set_s_engine() -> Result<SoftSphereEngine, EngineError> {
+        let mut e = SoftSphereEngine::new(CellPreset::set_s(100).config())?;
+        e.run_steps(500)?;
+        Ok(e)
+    }
+
+    fn cmd(id: u32, amplitude_m: f64, frequency_hz: f64, ramp_s: f64) -> DriveCommand {
+        DriveCommand { id, piston: PistonSel::Both, amplitude_m, frequency_hz, phase_rad: None, ramp_s }
+    }
+
+    /// |z''| over [t0, t1], every 10 µs.
+    fn peak_acceleration_mps2(d: &PistonDrive, t0: f64, t1: f64) -> f64 {
+        let n = ((t1 - t0) / 1e-5).ceil() as u32;
+        (0..=n)
+            .map(|k| d.kinematics(t0 + (t1 - t0) * f64::from(k) / f64::from(n)).a_mps2.abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// z, z', z'' at t are the same just before and just after (within what they change over
+    /// 2 ps at 2 m/s, 5·10³ m/s² and a jerk of 5·10¹⁰ m/s³).
+    fn assert_continuous(d: &PistonDrive, t: f64) {
+        let (a, b) = (d.kinematics(t - 1e-12), d.kinematics(t + 1e-12));
+        assert!((a.z_m - b.z_m).abs() < 4e-12, "z jumps at {t}: {a:?} {b:?}");
+        assert!((a.v_mps - b.v_mps).abs() < 1e-8, "v jumps at {t}: {a:?} {b:?}");
+        assert!((a.a_mps2 - b.a_mps2).abs() < 1e-1, "a jumps at {t}: {a:?} {b:?}");
+    }
+
+    #[test]
+    fn the_queue_holds_at_most_600_s_and_acks_carry_the_receive_time() -> TestResult {
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let t = e.time_s();
+        let first = apply(&cmd(1, 0.004, 10.0, 400.0), &mut e, &env);
+        assert!(first.accepted && first.effective_t_s == t && first.received_t_s == t, "{first:?}");
+        // Behind the 400 s ramp, 150 s more fits (550 s from now) and 250 s does not (650 s).
+        let second = apply(&cmd(2, 0.005, 10.0, 150.0), &mut e, &env);
+        assert!(second.accepted, "{second:?}");
+        assert!((second.effective_t_s - (t + 400.0)).abs() < 1e-9 && second.received_t_s == t, "{second:?}");
+        let before = e.walls().clone();
+        let third = apply(&cmd(3, 0.004, 10.0, 250.0), &mut e, &env);
+        assert!(!third.accepted && third.reason.contains("600 s"), "{third:?}");
+        assert_eq!(&before, e.walls(), "a refused command changed the drive");
+        let r = validate_on(&cmd(3, 0.004, 10.0, 250.0), &e, &env);
+        assert!(matches!(r, Err(Refusal { field: CommandField::Queue, .. })), "{r:?}");
+        Ok(())
+    }
+
+    #[test]
+    fn a_stop_is_accepted_with_a_full_queue_and_fades_a_running_ramp_to_rest() -> TestResult {
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        // Fill the queue: 16 ramps of 30 s, then every other command is refused.
+        for k in 0..MAX_PENDING_RAMPS as u32 {
+            let ack = apply(&cmd(k + 1, if k % 2 == 0 { 0.004 } else { 0.005 }, 10.0, 30.0), &mut e, &env);
+            assert!(ack.accepted, "{ack:?}");
+        }
+        assert!(!apply(&cmd(90, 0.003, 10.0, 1.0), &mut e, &env).accepted);
+        // 10 s into the first ramp (5 → 4 mm), the stop arrives.
+        e.run_steps((10.0 / e.dt_s()).round() as u64)?;
+        let t = e.time_s();
+        let ack = apply(&cmd(99, 0.0, 10.0, 0.0), &mut e, &env);
+        assert!(ack.accepted && ack.effective_t_s == t && ack.received_t_s == t, "{ack:?}");
+        let w = e.walls().clone();
+        let end = w.bottom.settled_at_s();
+        assert!(end > t && end - t < 0.1, "the stop takes {} s", end - t);
+        for d in [&w.bottom, &w.top] {
+            assert_continuous(d, t);
+            assert_continuous(d, end);
+            let peak = peak_acceleration_mps2(d, t, end);
+            assert!(peak <= env.max_acceleration_mps2, "{peak} m/s²");
+            let rest = d.kinematics(end + 0.05);
+            assert!((rest.z_m - d.rest_m()).abs() < 1e-15 && rest.v_mps == 0.0, "{rest:?}");
+            assert_eq!(d.target().amplitude_m, 0.0);
+            assert_eq!(d.pending_ramps(end), 0, "the queued ramps were dropped");
+        }
+        // The queue is free again: the next command starts when the stop ends.
+        let next = apply(&cmd(100, 0.003, 10.0, 1.0), &mut e, &env);
+        assert!(next.accepted && (next.effective_t_s - end).abs() < 1e-12, "{next:?}");
+        Ok(())
+    }
+
+    #[test]
+    fn a_stop_at_the_edge_of_the_envelope_is_accepted() -> TestResult {
+        // 10 mm at the frequency where Aω² is the envelope's 400 m/s²: any smooth fade overshoots
+        // 400 by a little, so a stop takes the envelope's 1 % margin rather than being refused.
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let f = (1.0 - 1e-9) * (env.max_acceleration_mps2 / 0.010).sqrt() / (2.0 * std::f64::consts::PI);
+        assert!(apply(&cmd(1, 0.008, f, 2.0), &mut e, &env).accepted);
+        let ack = apply(&cmd(2, 0.010, f, 2.0), &mut e, &env);
+        assert!(ack.accepted, "{ack:?}");
+        // While the second ramp is queued, and once everything is steady at the envelope.
+        for wait_s in [1.0, 4.5] {
+            let mut probe = set_s_engine()?;
+            assert!(apply(&cmd(1, 0.008, f, 2.0), &mut probe, &env).accepted);
+            assert!(apply(&cmd(2, 0.010, f, 2.0), &mut probe, &env).accepted);
+            probe.run_steps((wait_s / probe.dt_s()).round() as u64)?;
+            let t = probe.time_s();
+            let stop = apply(&cmd(3, 0.0, f, 0.0), &mut probe, &env);
+            assert!(stop.accepted, "after {wait_s} s: {stop:?}");
+            let w = probe.walls();
+            let peak = peak_acceleration_mps2(&w.bottom, t, w.bottom.settled_at_s());
+            assert!(peak <= (1.0 + STOP_ACCELERATION_MARGIN) * env.max_acceleration_mps2, "{peak} m/s²");
+            assert_continuous(&w.bottom, t);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_stop_of_a_steady_drive_is_the_plain_ramp_to_rest() -> TestResult {
+        // Nothing queued: the stop is an ordinary ramp of the amplitude to 0 (the same bits as
+        // before stops could fade, so recordings of protocols that stop a steady drive keep).
+        let mut e = set_s_engine()?;
+        let env = MotorEnvelope::default();
+        let t = e.time_s();
+        let mut expected = e.walls().bottom.clone();
+        expected.retarget(t, DriveSetting { amplitude_m: 0.0, ..expected.target() }, 0.25);
+        assert!(apply(&cmd(1, 0.0, 10.0, 0.25), &mut e, &env).accepted);
+        assert_eq!(e.walls().bottom, expected);
+        Ok(())
     }
 }

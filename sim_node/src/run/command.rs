@@ -106,7 +106,7 @@ mod tests {
 
     #[test]
     fn a_protocol_command_the_twin_refuses_is_reported_with_its_step_and_line() {
-        // Sixteen long ramps from the bus fill the drive's queue; the protocol's own command
+        // Sixteen 30 s ramps from the bus fill the drive's queue; the protocol's own command
         // that follows is refused by the drive, and the run learns it with the step and line.
         let (mut inst, mut fan, seen, path) = setup("refused");
         let long = |id: u32, a: f64| {
@@ -116,7 +116,7 @@ mod tests {
                 amplitude_m: a,
                 frequency_hz: 10.0,
                 phase_rad: f64::NAN,
-                ramp_s: 600.0,
+                ramp_s: 30.0,
             })
             .unwrap()
         };

@@ -269,7 +269,7 @@ fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFi
     Ok(())
 }
 
-/// Sets a flag on Ctrl-C and returns it.
+/// Sets a flag on Ctrl-C, SIGTERM or SIGHUP and returns it.
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     {

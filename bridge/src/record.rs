@@ -24,15 +24,21 @@
 //! A chunk is complete on disk (header patched, data written through to the operating system)
 //! the moment the writer starts the next one, so a recording cut off by `SIGKILL` or a power
 //! cut is readable with a streaming (linear) reader up to its last complete chunk; only the
-//! summary is missing. [`McapRecorder::flush`] closes the open chunk on demand, e.g. once a
-//! second of wall time at low data rates. Dropping a recorder without
-//! [`finish`](McapRecorder::finish) still tries to finish it.
+//! summary is missing. A chunk also closes once it has been open for
+//! [`RecorderOptions::max_chunk_wall`] of wall time (1 s by default), so a crash loses at most
+//! that much at any data rate; [`McapRecorder::flush`] closes the open chunk on demand.
+//! Dropping a recorder without [`finish`](McapRecorder::finish) still tries to finish it.
+//!
+//! Closing chunks by wall time makes the chunk boundaries, and so the file's bytes, depend on
+//! how fast the writer runs; the messages do not. `max_chunk_wall: None` closes chunks by size
+//! only, for files that are byte-identical between runs.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{McapError, WriteOptions, Writer};
@@ -69,6 +75,10 @@ pub struct RecorderOptions {
     pub library: String,
     /// Call `fsync` on the file in [`McapRecorder::finish`].
     pub sync_on_finish: bool,
+    /// Longest wall time a chunk stays open: the next message after it closes the chunk and
+    /// hands the file to the operating system, so a crash loses at most this much. `None`:
+    /// chunks close by size only (the file's bytes then do not depend on the writer's speed).
+    pub max_chunk_wall: Option<Duration>,
 }
 
 impl Default for RecorderOptions {
@@ -83,6 +93,7 @@ impl Default for RecorderOptions {
                 mcap::LIBRARY_IDENTIFIER
             ),
             sync_on_finish: true,
+            max_chunk_wall: Some(Duration::from_secs(1)),
         }
     }
 }
@@ -191,6 +202,8 @@ pub struct McapRecorder {
     channels: Vec<ChannelState>,
     topics: HashMap<String, ChannelId>,
     metadata_count: u32,
+    /// When the open chunk was last closed (or the file created).
+    last_close: Instant,
 }
 
 impl fmt::Debug for McapRecorder {
@@ -235,6 +248,7 @@ impl McapRecorder {
             channels: Vec::new(),
             topics: HashMap::new(),
             metadata_count: 0,
+            last_close: Instant::now(),
         })
     }
 
@@ -354,6 +368,9 @@ impl McapRecorder {
         state.next_sequence = state.next_sequence.wrapping_add(1);
         state.messages += 1;
         state.payload_bytes += cdr.len() as u64;
+        if self.options.max_chunk_wall.is_some_and(|d| self.last_close.elapsed() >= d) {
+            self.flush()?;
+        }
         Ok(())
     }
 
@@ -376,6 +393,7 @@ impl McapRecorder {
     /// Closes the open chunk and hands everything written so far to the operating system, so
     /// that it survives a crash of this process.
     pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.last_close = Instant::now();
         self.with_writer(|w| w.flush())
     }
 

@@ -504,7 +504,21 @@ fn build_recording(o: &Origin, r: Option<&RawRecording>) -> R<RecordingOptions> 
         grains_rate_hz: rate("recording.grains_rate_hz", r.grains_rate_hz, d.grains_rate_hz)?,
         chunk_size_kib: u32::try_from(chunk)
             .map_err(|_| o.refused("recording.chunk_size_kib", "out of range"))?,
+        chunk_wall_s: chunk_wall_s(o, r.chunk_wall_s, d.chunk_wall_s)?,
     })
+}
+
+/// `recording.chunk_wall_s`: 0 (chunks by size only) or 0.01 … 3600 s.
+fn chunk_wall_s(o: &Origin, given: Option<f64>, default_s: f64) -> R<f64> {
+    let s = given.unwrap_or(default_s);
+    if s == 0.0 || (0.01..=3600.0).contains(&s) {
+        Ok(s)
+    } else {
+        Err(o.refused(
+            "recording.chunk_wall_s",
+            format!("must be 0 (chunks closed by size only) or 0.01 … 3600 s (got {s})"),
+        ))
+    }
 }
 
 /// Refuses a recorded stream sampled faster than the engine steps at `fidelity`.

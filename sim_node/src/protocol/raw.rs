@@ -128,6 +128,7 @@ pub(crate) struct RawRecording {
     pub grains: Option<bool>,
     pub grains_rate_hz: Option<f64>,
     pub chunk_size_kib: Option<i64>,
+    pub chunk_wall_s: Option<f64>,
 }
 
 /// Timeline actions.

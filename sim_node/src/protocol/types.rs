@@ -84,6 +84,9 @@ pub struct RecordingOptions {
     pub grains_rate_hz: f64,
     /// MCAP chunk size (KiB).
     pub chunk_size_kib: u32,
+    /// Longest wall time an MCAP chunk stays open (s), so that a crash loses at most that
+    /// much; 0: chunks close by size only (byte-identical files between runs).
+    pub chunk_wall_s: f64,
 }
 
 impl Default for RecordingOptions {
@@ -105,6 +108,7 @@ impl Default for RecordingOptions {
             grains: true,
             grains_rate_hz: 100.0,
             chunk_size_kib: 1024,
+            chunk_wall_s: 1.0,
         }
     }
 }

@@ -60,3 +60,32 @@ pub fn build_engine(kind: EngineKind, config: SimConfig) -> Result<Box<dyn Engin
         EngineKind::Event => Box::new(EventEngine::new(config)?),
     })
 }
+
+/// Bytes per grain that [`memory_estimate_bytes`] allows for the engines' grain state and
+/// neighbour structures: measured 260–390 (soft spheres, Verlet lists in a gas) and about 450
+/// (event-driven, its calendar included) at N = 4000; a dense aggregate's lists hold more.
+pub const ESTIMATE_BYTES_PER_GRAIN: u64 = 1024;
+
+/// An estimate of the bytes an engine of `kind` will hold for `config` (grain state,
+/// neighbour structures, the cell grid), from the configuration alone and without allocating:
+/// what `sim_node check` compares with the machine before a run. It is meant to be above what
+/// the engine holds (tested against the engines' `memory_bytes`), within a few times.
+///
+/// ```
+/// use granular::{memory_estimate_bytes, CellPreset, EngineKind};
+///
+/// let cfg = CellPreset::set_s(4000).config();
+/// let bytes = memory_estimate_bytes(EngineKind::Dem, &cfg);
+/// assert!(bytes > 4000 * 260 && bytes < 64 << 20);
+/// ```
+pub fn memory_estimate_bytes(kind: EngineKind, config: &SimConfig) -> u64 {
+    let n = config.grain_count() as u64;
+    let (z_lo, z_hi) = config.cell.z_extent_m();
+    let spans = [config.cell.width_x_m, config.cell.width_y_m, z_hi - z_lo];
+    let r_max = config.max_radius_m();
+    let cells = match kind {
+        EngineKind::Dem => dem::grid_cells_estimate(spans, r_max),
+        EngineKind::Event => event::grid_cells_estimate(spans, r_max),
+    };
+    n.saturating_mul(ESTIMATE_BYTES_PER_GRAIN).saturating_add(cells.saturating_mul(4))
+}

@@ -16,7 +16,8 @@ use sim_node::bus::{CommandCounts, Fanout, Pace, PacingState};
 use sim_node::protocol::{CheckOutcome, Protocol};
 use sim_node::record::{McapSink, RunReport};
 use sim_node::run::{
-    check_events, describe_command, execute, run_report, RunMonitor, RunOptions, RunOutcome, RunPlan,
+    check_events, describe_command, execute, run_report, Estimate, Machine, RunMonitor, RunOptions,
+    RunOutcome, RunPlan,
 };
 
 mod cli;
@@ -37,17 +38,24 @@ enum Command {
     /// report beside it. Exit code 0: every check held; 1: a check failed, or the twin refused
     /// one of the protocol's own commands (the run stops there; the reason is in the summary
     /// and the report); 2: bad input (nothing ran); 3: the run stopped on an error (the
-    /// recording is finished up to it); 130: interrupted (Ctrl-C; the recording is finished
-    /// cleanly).
+    /// recording is finished up to it); 130: interrupted (Ctrl-C, SIGTERM or SIGHUP; the
+    /// recording and the report are finished cleanly).
     Run(RunCli),
     /// Validate a protocol as `run` would, without running it: the file, the cell and its
     /// grain placement, the gravity profile, the recording rates, and every drive command of
     /// the timeline through the drive's own validation (envelope, ramps, queue). Prints the
     /// drive commands as the twin will apply them. Exit 0: `run` would start; 2: refused,
-    /// with the line and the field.
+    /// with the line and the field. It also estimates the memory, the recording's size and
+    /// the wall time, and refuses a run that cannot fit this machine, as `run` does.
     Check {
         /// Protocol file.
         protocol: PathBuf,
+        /// Output folder the run would write to (its free space is checked).
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Accept a run estimated to take more than 24 h of wall time.
+        #[arg(long)]
+        long_run: bool,
     },
     /// Run validation cases against the thesis and write the report (exit 1 if one fails).
     Validate(studies::ValidateArgs),
@@ -86,6 +94,10 @@ struct RunCli {
     until: Option<f64>,
     #[command(flatten)]
     rerun: RerunArgs,
+    /// Accept a run estimated to take more than 24 h of wall time (memory and disk are
+    /// always checked).
+    #[arg(long)]
+    long_run: bool,
 }
 
 /// The bus options of `run` (docs/ICD.md "DDS", "Commands and pacing").
@@ -236,7 +248,7 @@ fn parse_engine(s: &str) -> Result<EngineKind, String> {
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
-        Command::Check { protocol } => match check(&protocol) {
+        Command::Check { protocol, out, long_run } => match check(&protocol, &out, long_run) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -258,15 +270,27 @@ fn main() {
 
 /// What `run` does before its first step, without writing anything: the protocol, the
 /// engine configuration, the gravity profile and the engine (its grain placement).
-fn check(path: &Path) -> Result<()> {
+fn check(path: &Path, out: &Path, long_run: bool) -> Result<()> {
     let plan = RunPlan::new(Protocol::load(path)?, &RunOptions::default())?;
+    let estimate = fits_the_machine(&plan, out, long_run)?;
     plan.build_engine()?;
     let p = &plan.protocol;
     println!("{}: ok ({}, {:.3} s simulated)", path.display(), p.name(), p.duration_s());
+    println!("  needs {}", estimate.summary());
     for c in &p.schedule().commands {
         println!("  {}", describe_command(c));
     }
     Ok(())
+}
+
+/// The run's estimate, or why it cannot fit this machine (memory, disk, and without
+/// `long_run` the wall time): what `check` and `run` both refuse.
+fn fits_the_machine(plan: &RunPlan, out: &Path, long_run: bool) -> Result<Estimate> {
+    let estimate = Estimate::of(plan);
+    match estimate.refusal(&Machine::probe(out), long_run) {
+        Some(reason) => anyhow::bail!("{reason}"),
+        None => Ok(estimate),
+    }
 }
 
 /// `sim_node run`: plan, engine, outputs, the run, its report; the exit code.
@@ -284,6 +308,15 @@ fn run(args: &RunCli) -> Result<i32> {
         until_s: args.until,
     };
     let plan = RunPlan::new(Protocol::load(&args.protocol)?, &options)?;
+    let estimate = fits_the_machine(&plan, &args.out, args.long_run)?;
+    eprintln!(
+        "{}: {} grains, {} engine, {:.3} s simulated; needs {}",
+        plan.protocol.name(),
+        plan.config.grain_count(),
+        plan.engine.name(),
+        plan.duration_s,
+        estimate.summary()
+    );
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.max(1))
         .thread_name(|i| format!("engine-worker-{i}"))
@@ -312,6 +345,11 @@ fn open_outputs(plan: &RunPlan, args: &RunCli) -> Result<(Fanout, PathBuf)> {
         // zstd's fastest level: the camera frames dominate the bytes, and the default level
         // costs a large share of a run's CPU (measured in docs/decisions/0005-event-driven-engine.md).
         zstd_level: sim_node::record::ZSTD_LEVEL,
+        // A crash loses at most this much wall time of the recording (0: chunks by size only,
+        // for byte-identical files).
+        max_chunk_wall: Some(plan.protocol.recording().chunk_wall_s)
+            .filter(|&s| s > 0.0)
+            .map(std::time::Duration::from_secs_f64),
         ..bridge::RecorderOptions::default()
     };
     let transports = transports::open_transports(&args.bus, &catalogue)?;

@@ -690,16 +690,29 @@ fn sigkill_leaves_a_recording_readable_up_to_its_last_complete_chunk() {
 
 #[test]
 fn ctrl_c_finishes_the_recording_and_exits_130() {
-    let tmp = temp_dir!("sigint");
+    interrupt_finishes_the_recording(libc::SIGINT, "sigint");
+}
+
+#[test]
+fn sigterm_and_sighup_finish_the_recording_as_ctrl_c_does() {
+    // What systemd, Docker and Slurm send (SIGTERM), and a closed terminal (SIGHUP).
+    interrupt_finishes_the_recording(libc::SIGTERM, "sigterm");
+    interrupt_finishes_the_recording(libc::SIGHUP, "sighup");
+}
+
+/// `signal` mid-run: exit 130, "interrupted", a finished recording that check_mcap.py and a
+/// linear read accept, and a report that says the run did not pass.
+fn interrupt_finishes_the_recording(signal: libc::c_int, name: &str) {
+    let tmp = temp_dir!(name);
     let protocol = test_protocol("e2e-long-cameras.toml");
     let mcap_path = tmp.path().join("e2e-long-cameras.mcap");
     let mut child = spawn_run(&protocol, tmp.path(), &[]);
-    // Well into the run loop (the Ctrl-C handler is installed before the first chunk closes).
+    // Well into the run loop (the handler is installed before the first chunk closes).
     wait_for_complete_chunks(&mut child, &mcap_path, 2, Duration::from_secs(120));
     // SAFETY: kill(2) on our own child's pid.
-    assert_eq!(unsafe { libc::kill(child.pid(), libc::SIGINT) }, 0);
+    assert_eq!(unsafe { libc::kill(child.pid(), signal) }, 0);
     let (status, stdout, stderr) = child.wait_output(Duration::from_secs(60));
-    assert_eq!(status.code(), Some(130), "{}", describe(&status, &stdout, &stderr));
+    assert_eq!(status.code(), Some(130), "{name}: {}", describe(&status, &stdout, &stderr));
     assert!(stderr.contains("interrupted"), "stderr does not say it was interrupted: {stderr}");
 
     let bytes = std::fs::read(&mcap_path).unwrap();
@@ -718,6 +731,53 @@ fn ctrl_c_finishes_the_recording_and_exits_130() {
     );
     let simulated = report["simulated_s"].as_f64().unwrap();
     assert!(simulated > 0.0 && simulated < 2.0, "interrupted at t = {simulated} s");
+}
+
+#[test]
+fn chunks_close_every_wall_second_so_a_sigkill_loses_at_most_the_last() {
+    // A low-rate run (a 1 MiB chunk would take minutes to fill): chunks close at least once a
+    // second of wall time, and after a SIGKILL PyPI mcap's streaming reader reads every message
+    // of every closed chunk (the same count as the framing parser here).
+    let tmp = temp_dir!("trickle");
+    let protocol = test_protocol("e2e-trickle.toml");
+    let mcap_path = tmp.path().join("e2e-trickle.mcap");
+    let mut child = spawn_run(&protocol, tmp.path(), &[]);
+    wait_for_complete_chunks(&mut child, &mcap_path, 1, Duration::from_secs(120));
+    // Watch the file for 4 s: a new chunk at least every 1 s, plus the polling and a loaded
+    // machine's scheduling (0.5 s).
+    let (mut chunks, mut last_new, t0) = (1, Instant::now(), Instant::now());
+    let mut longest = Duration::ZERO;
+    while t0.elapsed() < Duration::from_secs(4) {
+        std::thread::sleep(Duration::from_millis(20));
+        let n = std::fs::read(&mcap_path)
+            .map(|b| frame_records(&b).records.iter().filter(|r| r.opcode == OP_CHUNK).count())
+            .unwrap_or(0);
+        if n > chunks {
+            longest = longest.max(last_new.elapsed());
+            (chunks, last_new) = (n, Instant::now());
+        }
+    }
+    longest = longest.max(last_new.elapsed());
+    child.child().kill().unwrap(); // SIGKILL
+    let (status, _, _) = child.wait_output(Duration::from_secs(30));
+    assert_eq!(status.signal(), Some(libc::SIGKILL), "{status:?}");
+    assert!(chunks >= 4, "only {chunks} chunks closed in 4 s of wall time");
+    assert!(longest < Duration::from_millis(1500), "a chunk stayed open for {longest:?}");
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    let (problems, read) = check_truncated(&bytes, 4);
+    assert!(problems.is_empty(), "{}\n{read:?}", problems.join("\n"));
+    let ours: usize = read.per_topic.values().sum();
+    let script = "import sys\nfrom mcap.stream_reader import StreamReader\nfrom mcap.records import Message\n\
+                  n = 0\ntry:\n    for r in StreamReader(open(sys.argv[1], 'rb')).records:\n        \
+                  n += isinstance(r, Message)\nexcept Exception as e:\n    print('stopped:', type(e).__name__, e, file=sys.stderr)\n\
+                  print(n)\n";
+    let out = Command::new(venv_python(PY_IMPORTS)).arg("-c").arg(script).arg(&mcap_path).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let theirs: usize = stdout
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("PyPI mcap: {stdout} {}", String::from_utf8_lossy(&out.stderr)));
+    assert!(ours > 0 && theirs == ours, "PyPI mcap read {theirs} messages, the closed chunks hold {ours}");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -818,6 +878,57 @@ fn impossible_protocols_are_refused_before_anything_runs() {
             "more grains than fit".into(),
         ],
     );
+}
+
+#[test]
+fn invalid_utf8_and_huge_keys_get_short_clear_errors() {
+    let tmp = temp_dir!("bad-bytes");
+    let quick = std::fs::read(repo_root().join("recordings/protocols/quick-start.toml")).unwrap();
+    // A Latin-1 "é" (0xE9) on line 2: the error names the line and the byte.
+    let mut latin1 = b"# protocol\nname = \"caf".to_vec();
+    latin1.extend_from_slice(&[0xE9, b'"', b'\n']);
+    latin1.extend_from_slice(&quick);
+    let bad = tmp.path().join("latin1.toml");
+    std::fs::write(&bad, &latin1).unwrap();
+    assert_bad_input(&bad, &["latin1.toml:2:".into(), "not UTF-8".into(), "0xe9".into()]);
+    // A 200 kB key: the error is short (the key cut, with what was left out counted).
+    let mut long = quick.clone();
+    // (in the file's last table, which does not take it)
+    long.extend_from_slice(format!("\n{} = 1\n", "k".repeat(200_000)).as_bytes());
+    let huge = tmp.path().join("huge-key.toml");
+    std::fs::write(&huge, &long).unwrap();
+    let out = Command::new(SIM_NODE).arg("check").arg(&huge).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.len() < 1000 && stderr.contains("more bytes"),
+        "{} bytes of error: {:.300}",
+        stderr.len(),
+        stderr
+    );
+    // A file of more than 1 MiB is not read at all.
+    let big = tmp.path().join("big.toml");
+    std::fs::write(&big, vec![b'#'; 2 << 20]).unwrap();
+    assert_bad_input(&big, &["at most 1048576 bytes".into()]);
+}
+
+#[test]
+fn runs_that_cannot_fit_the_machine_are_refused_before_anything_is_allocated() {
+    // 10⁹ tiny grains (≈ 1 TB of engine state) once aborted on an 80 GB allocation; a wait of
+    // 1e300 s would have recorded forever. Both are refused by check and run, exit 2.
+    let p = test_protocol("refused-billion-grains.toml");
+    assert_bad_input(&p, &["memory".into(), "available".into()]);
+    let p = test_protocol("refused-endless-wait.toml");
+    assert_bad_input(&p, &["recording would take".into(), "free".into()]);
+    // A long run on purpose: the wall-time limit gives way to --long-run, memory and disk do not.
+    let check = |args: &[&str]| Command::new(SIM_NODE).arg("check").args(args).output().unwrap();
+    let p = test_protocol("e2e-long-cameras.toml");
+    let ok = check(&[p.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(ok.status.success() && stdout.contains("needs about"), "{stdout}");
+    let p = test_protocol("refused-endless-wait.toml");
+    let still = check(&[p.to_str().unwrap(), "--long-run"]);
+    assert_eq!(still.status.code(), Some(2), "--long-run let an endless recording through");
 }
 
 #[test]

@@ -75,3 +75,10 @@ impl From<SoftSphereEngine> for Box<dyn Engine> {
         Box::new(e)
     }
 }
+
+/// At most how many cells the soft-sphere engine's linked-cell grid has in a box of `spans_m`
+/// for grains up to `max_radius_m` (cells at least 2 R_max wide, at most 2²² of them), for
+/// [`crate::memory_estimate_bytes`].
+pub fn grid_cells_estimate(spans_m: [f64; 3], max_radius_m: f64) -> u64 {
+    verlet::grid_cells_estimate(spans_m, max_radius_m)
+}

@@ -25,6 +25,18 @@ struct Grid {
     cell_of: Vec<u32>,
 }
 
+/// At most how many cells [`Grid::new`] makes for a box of `spans_m` and grains up to
+/// `max_radius_m` (the skin only widens cells), without allocating.
+pub(crate) fn grid_cells_estimate(spans_m: [f64; 3], max_radius_m: f64) -> u64 {
+    let volume = spans_m.iter().product::<f64>();
+    let cell_m = (2.0 * max_radius_m).max((volume / MAX_CELLS as f64).cbrt());
+    spans_m
+        .iter()
+        .map(|&e| ((e / cell_m).floor() as u64).clamp(1, 1 << 16))
+        .product::<u64>()
+        .min(MAX_CELLS as u64)
+}
+
 impl Grid {
     fn new(lo: Vector3<f64>, hi: Vector3<f64>, cell_m: f64) -> Self {
         let ext = hi - lo;

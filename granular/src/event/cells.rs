@@ -21,6 +21,12 @@ pub struct Grid {
 /// End of a cell's list.
 const NONE: u32 = u32::MAX;
 
+/// How many cells [`Grid::new`] makes for a box of `spans_m` and cells at least `min_size_m`
+/// wide, without allocating.
+pub fn grid_cells_estimate(spans_m: [f64; 3], min_size_m: f64) -> u64 {
+    spans_m.iter().map(|&e| ((e.max(min_size_m) / min_size_m).floor() as u64).clamp(1, 1 << 10)).product()
+}
+
 impl Grid {
     /// A grid over [lo, hi] with cells at least `min_size_m` wide, holding no grain yet.
     pub fn new(lo: Vector3<f64>, hi: Vector3<f64>, min_size_m: f64, grains: usize) -> Self {

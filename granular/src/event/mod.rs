@@ -25,6 +25,13 @@ pub mod cells;
 pub mod collide;
 pub mod predict;
 
+/// How many cells the event-driven engine's grid has in a box of `spans_m` for grains up to
+/// `max_radius_m` (cubes one contact distance wide, at most 2¹⁰ a side), for
+/// [`crate::memory_estimate_bytes`].
+pub fn grid_cells_estimate(spans_m: [f64; 3], max_radius_m: f64) -> u64 {
+    cells::grid_cells_estimate(spans_m, 2.0 * max_radius_m * (1.0 + 1e-6))
+}
+
 use std::cell::OnceCell;
 
 use nalgebra::{Quaternion, Vector3};

@@ -45,7 +45,7 @@ pub enum ProtocolError {
     /// The text is not a protocol: bad TOML syntax, an unknown (misspelled) key, a value
     /// of the wrong type, a missing key, a field that the chosen preset, action or check
     /// kind does not take.
-    #[error("{at}: {field}: {message}")]
+    #[error("{at}: {}: {}", short(field), short(message))]
     Malformed {
         /// Where.
         at: Location,
@@ -57,7 +57,7 @@ pub enum ProtocolError {
     /// The protocol is well formed but asks for something impossible (negative or NaN
     /// values, pistons that would meet or leave the vessel, more grains than fit, a check
     /// window outside the run, …); refused before anything runs.
-    #[error("{at}: {field}: {message}")]
+    #[error("{at}: {}: {}", short(field), short(message))]
     Refused {
         /// Where (the line of the offending field where it is in the file).
         at: Location,
@@ -66,6 +66,20 @@ pub enum ProtocolError {
         /// What the value must satisfy.
         message: String,
     },
+}
+
+/// Longest field path or message an error shows (chars): a protocol's key may be as long as
+/// the file, and an error that echoes 200 kB helps nobody.
+pub const MAX_SHOWN_CHARS: usize = 160;
+
+/// `text`, cut to [`MAX_SHOWN_CHARS`] characters with what was left out counted.
+pub fn short(text: &str) -> std::borrow::Cow<'_, str> {
+    match text.char_indices().nth(MAX_SHOWN_CHARS) {
+        None => std::borrow::Cow::Borrowed(text),
+        Some((cut, _)) => {
+            std::borrow::Cow::Owned(format!("{}… ({} more bytes)", &text[..cut], text.len() - cut))
+        }
+    }
 }
 
 impl ProtocolError {

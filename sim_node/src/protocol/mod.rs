@@ -101,6 +101,9 @@ impl fmt::Debug for Protocol {
     }
 }
 
+/// Largest protocol file read (bytes): the shipped ones are a few kB.
+pub const MAX_PROTOCOL_BYTES: u64 = 1 << 20;
+
 impl Protocol {
     /// Parses and checks a protocol; `source_name` (a path, or any name) is used in errors.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Protocol, ProtocolError> {
@@ -113,8 +116,30 @@ impl Protocol {
     pub fn load(path: impl AsRef<Path>) -> Result<Protocol, ProtocolError> {
         let path = path.as_ref();
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ProtocolError::Read { path: name.clone(), source })?;
+        let read = |source| ProtocolError::Read { path: name.clone(), source };
+        let size = std::fs::metadata(path).map_err(read)?.len();
+        let at = || Location { file: name.clone(), line: None, column: None };
+        if size > MAX_PROTOCOL_BYTES {
+            return Err(ProtocolError::Malformed {
+                at: at(),
+                field: "(document)".into(),
+                message: format!("{size} bytes: a protocol is at most {MAX_PROTOCOL_BYTES} bytes"),
+            });
+        }
+        let bytes = std::fs::read(path).map_err(read)?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+            let column = good.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
+            let byte = e.as_bytes()[good.len()];
+            ProtocolError::Malformed {
+                at: Location { file: name.clone(), line: Some(line), column: Some(column) },
+                field: "(document)".into(),
+                message: format!(
+                    "not UTF-8 text: byte 0x{byte:02x} here is not valid UTF-8 (save the file as UTF-8)"
+                ),
+            }
+        })?;
         Self::from_toml_str(&text, &name)
     }
 

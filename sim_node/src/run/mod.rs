@@ -4,6 +4,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`plan`] | a checked protocol plus the command line's choices: engine, pace, config, gravity, instrument, topics, metadata ([`RunPlan`]); what `check` checks |
+//! | [`budget`] | the memory, disk and wall time a run will take, estimated before anything is allocated, and the machine's ([`Estimate`], [`Machine`]); what `check` and `run` refuse |
 //! | [`command`] | a protocol's own drive commands, and a refused one ([`RefusedCommand`]) |
 //! | [`observe`] | the observations the protocol's checks read, collected by their own sink |
 //! | [`stepping`] | the run loop: commands, bus, chunks, pacing ([`execute`], [`RunOutcome`]) |
@@ -23,12 +24,14 @@
 //! # }
 //! ```
 
+pub mod budget;
 pub mod command;
 pub mod observe;
 pub mod plan;
 pub mod report;
 pub mod stepping;
 
+pub use budget::{Estimate, Machine};
 pub use command::{apply_scheduled, describe_command, RefusedCommand};
 pub use observe::Observing;
 pub use plan::{RunOptions, RunPlan};

@@ -60,7 +60,8 @@ pub enum BusError {
     },
 }
 
-/// What every transport of one twin shares: ROS domain, node identity, buffer sizes.
+/// What every transport of one twin shares: ROS domain, node identity, buffer sizes, and for
+/// DDS the interfaces it uses and who may command it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct BusConfig {
     /// ROS domain (`ROS_DOMAIN_ID`, default 0): DDS domain and first chunk of Zenoh keys.
@@ -73,11 +74,114 @@ pub struct BusConfig {
     /// Depth of each bounded outgoing buffer (messages); beyond it messages are dropped and
     /// counted. The queue of received commands holds [`COMMAND_QUEUE_FACTOR`] times as many.
     pub queue_depth: usize,
+    /// DDS: the local IPv4 addresses whose interfaces the participant joins multicast on, sends
+    /// multicast from and advertises in discovery (RustDDS's `only_networks`); empty: every
+    /// interface. Default `127.0.0.1` ([`DDS_NETWORKS_ENV`]). RustDDS 0.15 still binds its
+    /// unicast sockets to `0.0.0.0` (docs/network-safety.md).
+    pub dds_networks: Vec<std::net::IpAddr>,
+    /// DDS: the participants whose drive commands and SetDrive requests the twin takes
+    /// ([`DDS_ALLOWED_SENDERS_ENV`]); `None`: everybody's. A command from any other participant
+    /// is refused, counted ([`TransportStats::commands_refused_unauthorised`]) and logged once
+    /// per sender.
+    pub dds_allowed_senders: Option<Vec<ParticipantId>>,
+}
+
+/// Environment variable with the DDS interfaces, as comma-separated IPv4 addresses of this
+/// machine (`127.0.0.1`, the default), or `all` for every interface ([`BusConfig::dds_networks`]).
+pub const DDS_NETWORKS_ENV: &str = "SPACEGRAINS_DDS_NETWORKS";
+
+/// Environment variable with the DDS participants allowed to command the twin, as
+/// comma-separated GUID prefixes of 24 hex digits ([`BusConfig::dds_allowed_senders`]); unset
+/// or empty: everybody.
+pub const DDS_ALLOWED_SENDERS_ENV: &str = "SPACEGRAINS_DDS_ALLOWED_SENDERS";
+
+/// A DDS participant: its 12-byte GUID prefix, the first 12 bytes of the GUID (and of the ROS
+/// GID) of every writer it owns. Not authenticated: RustDDS 0.15 without DDS Security takes a
+/// writer's GUID from the datagram, so the allow-list keeps out mistakes (another twin's
+/// operator console, a stray `ros2 topic pub`), not an attacker on the network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ParticipantId(pub [u8; 12]);
+
+impl ParticipantId {
+    /// The participant of a writer GID or GUID (its first 12 bytes), if it has that many.
+    pub fn of_writer(gid: &[u8]) -> Option<Self> {
+        gid.get(..12).and_then(|p| <[u8; 12]>::try_from(p).ok()).map(Self)
+    }
+}
+
+impl std::fmt::Display for ParticipantId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.iter().try_for_each(|b| write!(f, "{b:02x}"))
+    }
+}
+
+impl std::str::FromStr for ParticipantId {
+    type Err = String;
+
+    /// 24 hex digits; `.`, `:` and `-` between them are ignored (`01.0f.aa...` as RustDDS and
+    /// Cyclone DDS print GUIDs).
+    fn from_str(s: &str) -> Result<Self, String> {
+        let digits: Vec<u8> = s.trim().bytes().filter(|b| !matches!(b, b'.' | b':' | b'-')).collect();
+        let nibble = |d: u8| char::from(d).to_digit(16).and_then(|v| u8::try_from(v).ok());
+        let wrong = || format!("{s:?} is not a DDS GUID prefix (24 hex digits)");
+        if digits.len() != 24 {
+            return Err(wrong());
+        }
+        let mut out = [0u8; 12];
+        for (byte, pair) in out.iter_mut().zip(digits.chunks_exact(2)) {
+            *byte = (nibble(pair[0]).ok_or_else(wrong)? << 4) | nibble(pair[1]).ok_or_else(wrong)?;
+        }
+        Ok(Self(out))
+    }
+}
+
+fn env_error(name: &str, message: String) -> BusError {
+    BusError::Setup { transport: "bus", message: format!("{name}: {message}") }
+}
+
+/// [`BusConfig::dds_networks`] from the text of [`DDS_NETWORKS_ENV`] (`None`: unset).
+fn parse_dds_networks(text: Option<&str>) -> Result<Vec<std::net::IpAddr>, BusError> {
+    let text = text.map(str::trim).filter(|t| !t.is_empty()).unwrap_or("127.0.0.1");
+    if text == "all" {
+        return Ok(Vec::new());
+    }
+    text.split(',')
+        .map(|a| match a.trim().parse::<std::net::IpAddr>() {
+            Ok(ip) if ip.is_ipv4() && !ip.is_unspecified() => Ok(ip),
+            _ => Err(env_error(
+                DDS_NETWORKS_ENV,
+                format!(
+                    "{a:?} is not an IPv4 address of an interface (RustDDS 0.15 uses IPv4 only), nor `all`"
+                ),
+            )),
+        })
+        .collect()
+}
+
+/// [`BusConfig::dds_allowed_senders`] from the text of [`DDS_ALLOWED_SENDERS_ENV`].
+fn parse_allowed_senders(text: Option<&str>) -> Result<Option<Vec<ParticipantId>>, BusError> {
+    let Some(text) = text.map(str::trim).filter(|t| !t.is_empty()) else { return Ok(None) };
+    let ids = text.split(',').map(|p| p.parse::<ParticipantId>()).collect::<Result<Vec<_>, _>>();
+    ids.map(Some).map_err(|e| env_error(DDS_ALLOWED_SENDERS_ENV, e))
 }
 
 impl BusConfig {
-    /// Domain from `ROS_DOMAIN_ID` (0 when unset; an unparsable or out-of-range value is an
-    /// error naming it), the given node name and namespace, 4096-message buffers.
+    /// Node `node_name` in `namespace`, domain 0, 4096-message buffers, DDS on the loopback
+    /// interface (`127.0.0.1`), commands taken from everybody.
+    pub fn for_node(node_name: &str, namespace: &str) -> Self {
+        BusConfig {
+            domain_id: 0,
+            node_name: node_name.to_string(),
+            namespace: namespace.to_string(),
+            queue_depth: 4096,
+            dds_networks: vec![std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)],
+            dds_allowed_senders: None,
+        }
+    }
+
+    /// [`BusConfig::for_node`] with the domain from `ROS_DOMAIN_ID` (0 when unset), the DDS
+    /// interfaces from [`DDS_NETWORKS_ENV`] and the allowed DDS senders from
+    /// [`DDS_ALLOWED_SENDERS_ENV`]; an unparsable or out-of-range value is an error naming it.
     pub fn from_env(node_name: &str, namespace: &str) -> Result<Self, BusError> {
         let domain_id = match std::env::var("ROS_DOMAIN_ID") {
             Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u32>() {
@@ -93,9 +197,11 @@ impl BusConfig {
         };
         Ok(BusConfig {
             domain_id,
-            node_name: node_name.to_string(),
-            namespace: namespace.to_string(),
-            queue_depth: 4096,
+            dds_networks: parse_dds_networks(std::env::var(DDS_NETWORKS_ENV).ok().as_deref())?,
+            dds_allowed_senders: parse_allowed_senders(
+                std::env::var(DDS_ALLOWED_SENDERS_ENV).ok().as_deref(),
+            )?,
+            ..BusConfig::for_node(node_name, namespace)
         })
     }
 }
@@ -152,6 +258,11 @@ pub struct TransportStats {
     pub received: u64,
     /// Received payloads discarded by the transport itself (e.g. incoming buffer full).
     pub discarded: u64,
+    /// Commands and requests refused because their sender is not allowed to command the twin
+    /// (DDS: [`BusConfig::dds_allowed_senders`]); counted in `received` too, never handed to
+    /// the node. Zenoh's access-control list refuses inside Zenoh, before the transport sees
+    /// anything: always 0 there (docs/zenoh.md, "Command authority").
+    pub commands_refused_unauthorised: u64,
 }
 
 /// The live counters behind [`TransportStats`], shared between a transport, its worker thread
@@ -164,6 +275,7 @@ pub(crate) struct Counters {
     pub(crate) dropped: AtomicU64,
     pub(crate) received: AtomicU64,
     pub(crate) discarded: AtomicU64,
+    pub(crate) commands_refused_unauthorised: AtomicU64,
 }
 
 #[cfg(any(feature = "dds", feature = "zenoh"))]
@@ -176,6 +288,7 @@ impl Counters {
             dropped: self.dropped.load(Ordering::Relaxed),
             received: self.received.load(Ordering::Relaxed),
             discarded: self.discarded.load(Ordering::Relaxed),
+            commands_refused_unauthorised: self.commands_refused_unauthorised.load(Ordering::Relaxed),
         }
     }
 }
@@ -340,5 +453,49 @@ pub(crate) mod inbox {
             assert_eq!(tx.try_send(command(0)), Err(Refused::Disconnected));
             assert_eq!(tx.queued.load(Ordering::Acquire), 0);
         }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use std::net::{IpAddr, Ipv4Addr};
+
+    use super::*;
+
+    #[test]
+    fn dds_networks_default_to_the_loopback_and_refuse_what_rustdds_cannot_use() {
+        let lo = IpAddr::V4(Ipv4Addr::LOCALHOST);
+        assert_eq!(parse_dds_networks(None).unwrap(), [lo]);
+        assert_eq!(parse_dds_networks(Some(" ")).unwrap(), [lo]);
+        assert!(parse_dds_networks(Some("all")).unwrap().is_empty());
+        let two = parse_dds_networks(Some("127.0.0.1, 10.1.2.3")).unwrap();
+        assert_eq!(two, [lo, IpAddr::V4(Ipv4Addr::new(10, 1, 2, 3))]);
+        for bad in ["0.0.0.0", "::1", "lo", "127.0.0.1,"] {
+            let e = parse_dds_networks(Some(bad)).unwrap_err().to_string();
+            assert!(e.contains(DDS_NETWORKS_ENV), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn allowed_senders_are_guid_prefixes() {
+        assert_eq!(parse_allowed_senders(None).unwrap(), None);
+        assert_eq!(parse_allowed_senders(Some("")).unwrap(), None);
+        let ids =
+            parse_allowed_senders(Some("010f8a2b.00000001.0000abcd, 01:0f:8a:2b:00:00:00:01:00:00:ab:ce"))
+                .unwrap()
+                .unwrap();
+        assert_eq!(ids[0].0, [0x01, 0x0f, 0x8a, 0x2b, 0, 0, 0, 1, 0, 0, 0xab, 0xcd]);
+        assert_eq!(ids[1].to_string(), "010f8a2b000000010000abce");
+        assert_eq!(ids[0].to_string().parse::<ParticipantId>().unwrap(), ids[0]);
+        for bad in
+            ["010f", "010f8a2b000000010000abcdef", "zz0f8a2b000000010000abcd", "é10f8a2b000000010000abc"]
+        {
+            let e = parse_allowed_senders(Some(bad)).unwrap_err().to_string();
+            assert!(e.contains(DDS_ALLOWED_SENDERS_ENV) && e.contains("GUID prefix"), "{bad}: {e}");
+        }
+        let gid = [7u8; 16];
+        assert_eq!(ParticipantId::of_writer(&gid), Some(ParticipantId([7; 12])));
+        assert_eq!(ParticipantId::of_writer(&gid[..11]), None);
     }
 }

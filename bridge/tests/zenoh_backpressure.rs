@@ -130,10 +130,8 @@ fn publish_never_blocks_and_memory_stays_bounded() {
         || {
             let catalogue = Catalogue::default();
             let cfg = BusConfig {
-                domain_id: 0,
-                node_name: "spacegrains_twin".into(),
-                namespace: "/spacegrains".into(),
                 queue_depth: QUEUE_DEPTH,
+                ..BusConfig::for_node("spacegrains_twin", "/spacegrains")
             };
             let config = peer_config("flood", 7451, &[]);
 

@@ -19,12 +19,7 @@ use testkit::{netns, repo_root};
 use zenoh_support::{peer_config, write_config};
 
 fn bus() -> BusConfig {
-    BusConfig {
-        domain_id: 0,
-        node_name: "spacegrains_twin".into(),
-        namespace: "/spacegrains".into(),
-        queue_depth: 64,
-    }
+    BusConfig { queue_depth: 64, ..BusConfig::for_node("spacegrains_twin", "/spacegrains") }
 }
 
 /// The setup error of opening a transport (and a listener) with `path`.

@@ -58,12 +58,7 @@ fn python_zenoh_client_sees_the_twin_and_commands_it() {
 fn interop_body() {
     let python = venv_python(ZENOH_IMPORTS);
     let catalogue = Catalogue::default();
-    let cfg = BusConfig {
-        domain_id: 0,
-        node_name: "spacegrains_twin".into(),
-        namespace: "/spacegrains".into(),
-        queue_depth: 256,
-    };
+    let cfg = BusConfig { queue_depth: 256, ..BusConfig::for_node("spacegrains_twin", "/spacegrains") };
     // The shipped example: peer on tcp/127.0.0.1:7448 (its router endpoint 7447 has no router
     // here; the session retries it in the background).
     let config = repo_root().join("config/zenoh-peer-loopback.json5");

@@ -225,6 +225,7 @@ impl Fanout {
                     "dropped": stats.dropped,
                     "received": stats.received,
                     "discarded": stats.discarded,
+                    "commands_refused_unauthorised": stats.commands_refused_unauthorised,
                     "publish_errors": a.errors,
                     "last_error": a.last_error,
                 }),
@@ -253,6 +254,10 @@ impl Fanout {
             values.push(kv(&format!("{name}.dropped"), (s.dropped + errors).to_string()));
             values.push(kv(&format!("{name}.received"), s.received.to_string()));
             values.push(kv(&format!("{name}.discarded"), s.discarded.to_string()));
+            values.push(kv(
+                &format!("{name}.commands_refused_unauthorised"),
+                s.commands_refused_unauthorised.to_string(),
+            ));
         }
         let behind = pace == Pace::Realtime && st.lag_s > 0.1;
         let level = u8::from(behind || dropped > 0);

@@ -28,7 +28,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use msgs::catalogue::{Catalogue, Direction, Rate, TopicKey, TopicSpec};
-use ros2_client::dds::{Context, ContextOptions, Node, Publisher, Server, ServiceMapping, Subscription};
+use ros2_client::dds::{Context, Node, Publisher, Server, ServiceMapping, Subscription};
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId, ServiceTypeName};
 use serde::de::{SeqAccess, Visitor};
 use serde::ser::SerializeTuple;
@@ -36,8 +36,8 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
 use crate::bus::{
-    BusConfig, BusError, Counters, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats,
-    COMMAND_QUEUE_FACTOR,
+    BusConfig, BusError, Counters, Heard, Incoming, Listener, ParticipantId, ReplyToken, Transport,
+    TransportStats, COMMAND_QUEUE_FACTOR, DDS_ALLOWED_SENDERS_ENV,
 };
 
 const NAME: &str = "dds";
@@ -209,14 +209,61 @@ fn open_node(cfg: &BusConfig) -> Result<(Context, Node), BusError> {
         .ok()
         .filter(|d| *d <= 232)
         .ok_or_else(|| setup_err(format!("domain {} is outside 0..=232", cfg.domain_id)))?;
-    let ctx = Context::with_options(ContextOptions::new().domain_id(domain))
-        .map_err(|e| setup_err(format!("DDS participant on domain {domain}: {e:?}")))?;
+    let mut builder = rustdds::DomainParticipantBuilder::new(domain);
+    if !cfg.dds_networks.is_empty() {
+        builder = builder.with_only_networks(cfg.dds_networks.iter().copied());
+    }
+    let participant =
+        builder.build().map_err(|e| setup_err(format!("DDS participant on domain {domain}: {e:?}")))?;
+    let ctx = Context::from_domain_participant(participant)
+        .map_err(|e| setup_err(format!("ROS 2 context on domain {domain}: {e:?}")))?;
     let name = NodeName::new(&cfg.namespace, &cfg.node_name).map_err(|e| {
         setup_err(format!("node name {:?} in namespace {:?}: {e:?}", cfg.node_name, cfg.namespace))
     })?;
     let options = NodeOptions::new().enable_rosout(false).start_parameter_services(false);
     let node = ctx.new_node(name, options).map_err(|e| setup_err(format!("node: {e:?}")))?;
     Ok((ctx, node))
+}
+
+/// Most refused senders named in the log; beyond, refusals are still counted.
+const MAX_REFUSED_SENDERS_LOGGED: usize = 64;
+
+/// Who may command the twin over DDS ([`BusConfig::dds_allowed_senders`]) and which refused
+/// senders have been logged already (each once).
+struct Authority {
+    allowed: Option<HashSet<ParticipantId>>,
+    logged: HashSet<ParticipantId>,
+}
+
+impl Authority {
+    fn new(cfg: &BusConfig) -> Self {
+        let allowed = cfg.dds_allowed_senders.as_ref().map(|ids| ids.iter().copied().collect());
+        Authority { allowed, logged: HashSet::new() }
+    }
+
+    /// Whether the writer `gid` (a DriveCommand writer, a SetDrive client) may command the
+    /// twin; a refusal is counted, and logged the first time for each participant.
+    fn admits(&mut self, gid: &[u8], what: &str, counters: &Counters) -> bool {
+        let Some(allowed) = &self.allowed else { return true };
+        let sender = ParticipantId::of_writer(gid);
+        if sender.is_some_and(|p| allowed.contains(&p)) {
+            return true;
+        }
+        counters.commands_refused_unauthorised.fetch_add(1, Ordering::Relaxed);
+        let sender = sender.unwrap_or(ParticipantId([0; 12]));
+        if self.logged.len() < MAX_REFUSED_SENDERS_LOGGED && self.logged.insert(sender) {
+            let more = if self.logged.len() == MAX_REFUSED_SENDERS_LOGGED {
+                " (the last refused sender named; further ones are only counted)"
+            } else {
+                ""
+            };
+            eprintln!(
+                "dds: refused {what} from participant {sender}: not in {DDS_ALLOWED_SENDERS_ENV}; \
+                 its commands are dropped and counted (commands_refused_unauthorised){more}"
+            );
+        }
+        false
+    }
 }
 
 fn ros_name(spec: &TopicSpec) -> Result<Name, BusError> {
@@ -308,6 +355,7 @@ struct Worker {
     server: Option<(String, Server<RawCdr, RawCdr>)>,
     replies: HashMap<u64, RmwRequestId>,
     next_token: u64,
+    authority: Authority,
 }
 
 impl DdsTransport {
@@ -374,6 +422,7 @@ impl DdsTransport {
                         server,
                         replies: HashMap::new(),
                         next_token: 1,
+                        authority: Authority::new(&cfg2),
                     };
                     Ok((w, (index, participant)))
                 })();
@@ -508,8 +557,12 @@ impl Worker {
         if let Some((name, sub)) = &self.commands {
             for _ in 0..1024 {
                 match sub.take() {
-                    Ok(Some((raw, _info))) => {
+                    Ok(Some((raw, info))) => {
                         counters.received.fetch_add(1, Ordering::Relaxed);
+                        let gid = info.publisher_gid();
+                        if !self.authority.admits(gid.as_bytes(), "a DriveCommand", counters) {
+                            continue;
+                        }
                         let m = Incoming::Message {
                             topic: name.clone(),
                             cdr: raw.with_header(),
@@ -532,6 +585,10 @@ impl Worker {
                 match server.receive_request() {
                     Ok(Some((id, raw))) => {
                         counters.received.fetch_add(1, Ordering::Relaxed);
+                        // Refused: no reply, the client's call times out (as over Zenoh).
+                        if !self.authority.admits(id.writer_gid.as_bytes(), "a SetDrive request", counters) {
+                            continue;
+                        }
                         let token = self.next_token;
                         self.next_token += 1;
                         let m = Incoming::Request {

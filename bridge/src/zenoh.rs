@@ -173,8 +173,47 @@ pub fn load_config(path: &Path) -> Result<::zenoh::Config, BusError> {
     Ok(config)
 }
 
+/// One line on the access-control list of `config`, for the log (`None` when it has none): Zenoh
+/// drops what the list refuses inside the session and counts it nowhere the twin can read, so
+/// this is what the twin can say about it (docs/zenoh.md, "Command authority").
+pub fn access_control_summary(config: &::zenoh::Config) -> Option<String> {
+    let acl: serde_json::Value = serde_json::from_str(&config.get_json("access_control").ok()?).ok()?;
+    if acl.get("enabled") != Some(&serde_json::Value::Bool(true)) {
+        return None;
+    }
+    let default = acl.get("default_permission").and_then(|v| v.as_str()).unwrap_or("deny");
+    let subjects: Vec<String> = acl
+        .get("subjects")
+        .and_then(|v| v.as_array())
+        .into_iter()
+        .flatten()
+        .map(|s| {
+            let id = s.get("id").and_then(|v| v.as_str()).unwrap_or("?");
+            let names: Vec<&str> = ["cert_common_names", "usernames"]
+                .iter()
+                .filter_map(|k| s.get(*k).and_then(|v| v.as_array()))
+                .flatten()
+                .filter_map(|v| v.as_str())
+                .collect();
+            if names.is_empty() {
+                id.to_string()
+            } else {
+                format!("{id} ({})", names.join(", "))
+            }
+        })
+        .collect();
+    Some(format!(
+        "access control on, default {default}, subjects: {}; what it refuses is dropped inside Zenoh, \
+         without a reply, and not counted by the twin",
+        if subjects.is_empty() { "none".to_string() } else { subjects.join(", ") }
+    ))
+}
+
 fn open_session(path: &Path) -> Result<Session, BusError> {
     let config = load_config(path)?;
+    if let Some(summary) = access_control_summary(&config) {
+        eprintln!("zenoh: {}: {summary}", path.display());
+    }
     ::zenoh::open(config)
         .wait()
         .map_err(|e| setup(format!("opening the Zenoh session ({}): {e}", path.display())))
@@ -781,8 +820,20 @@ impl Listener for ZenohListener {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
-    use super::is_loopback_endpoint;
+    use super::{access_control_summary, is_loopback_endpoint, load_config};
+
+    #[test]
+    fn the_shipped_tls_config_is_loopback_only_and_names_the_operator() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let tls = load_config(&dir.join("zenoh-peer-tls-loopback.json5")).unwrap();
+        let summary = access_control_summary(&tls).unwrap();
+        assert!(summary.contains("default deny"), "{summary}");
+        assert!(summary.contains("operator (spacegrains-operator)"), "{summary}");
+        let plain = load_config(&dir.join("zenoh-peer-loopback.json5")).unwrap();
+        assert_eq!(access_control_summary(&plain), None);
+    }
 
     #[test]
     fn loopback_endpoints_are_recognised() {
@@ -792,6 +843,9 @@ mod tests {
             "tcp/[::1]:7447",
             "tcp/localhost:7447",
             "tcp/127.0.0.1:7447#iface=lo",
+            "tls/127.0.0.1:7449",
+            "tls/localhost:7449",
+            "tls/[::1]:7449?so_sndbuf=65536",
         ] {
             assert!(is_loopback_endpoint(e), "{e}");
         }
@@ -801,6 +855,8 @@ mod tests {
             "tcp/203.0.113.4:7447",
             "tcp/example.org:7447",
             "udp/224.0.0.224:7446",
+            "tls/0.0.0.0:7449",
+            "tls/192.0.2.7:7449",
             "garbage",
         ] {
             assert!(!is_loopback_endpoint(e), "{e}");

@@ -52,9 +52,14 @@ mod tests {
         assert!(root.join("Cargo.toml").is_file(), "{}", root.display());
         assert!(root.join(python::SETUP_SCRIPT).is_file());
         assert!(root.join(netns::SCRIPT).is_file());
-        for name in
-            ["check_mcap.py", "dds_interop.py", "zenoh_interop.py", "zenoh_twin.py", "replay_receiver.py"]
-        {
+        for name in [
+            "check_mcap.py",
+            "dds_interop.py",
+            "zenoh_interop.py",
+            "zenoh_twin.py",
+            "zenoh_auth.py",
+            "replay_receiver.py",
+        ] {
             assert!(oracle(name).starts_with(root.join("scripts/oracles")));
         }
     }

@@ -955,11 +955,17 @@ fn full_disk_stops_the_run_with_exit_3_and_a_readable_recording() {
     std::fs::create_dir_all(&disk).unwrap();
     let protocol = test_protocol("e2e-long-cameras.toml");
     let copy = tmp.path().join("copy.mcap");
-    // A private mount namespace with a 2 MiB tmpfs: the run writes tens of MB. The file is copied
-    // out before the namespace (and its tmpfs) goes away; the script exits with sim_node's code.
+    // A private mount namespace with a 400 MiB tmpfs, room for the run's estimate (271 MB, so
+    // `run` starts; with 2 MiB it refuses before writing), filled up by another writer once
+    // the recording has started. The file is copied out before the namespace (and its tmpfs)
+    // goes away; the script exits with sim_node's code.
     let script = format!(
-        "mount -t tmpfs -o size=2048k tmpfs '{disk}' || exit 97\n\
-         '{bin}' run '{proto}' --out '{disk}/o'\n\
+        "mount -t tmpfs -o size=409600k tmpfs '{disk}' || exit 97\n\
+         '{bin}' run '{proto}' --out '{disk}/o' &\n\
+         pid=$!\n\
+         i=0; while [ ! -s '{disk}/o/e2e-long-cameras.mcap' ] && [ $i -lt 1200 ]; do sleep 0.05; i=$((i+1)); done\n\
+         dd if=/dev/zero of='{disk}/fill' bs=1M 2>/dev/null\n\
+         wait $pid\n\
          rc=$?\n\
          cp '{disk}/o/e2e-long-cameras.mcap' '{copy}' 2>/dev/null\n\
          exit $rc",

@@ -49,7 +49,7 @@ use std::path::Path;
 
 pub use build::GRAVITY_PROFILES;
 pub use checks::{evaluate, CheckOutcome, Observation};
-pub use error::{Location, ProtocolError};
+pub use error::{Location, ProtocolError, MAX_SHOWN_CHARS};
 pub use schedule::{Schedule, ScheduledCommand, StepTiming, MAX_DRIVE_SPEED_RATIO};
 pub use types::{
     Check, CheckKind, CompartmentState, EngineSettings, KsExpectation, MaterialOverrides, PistonSel,

@@ -215,6 +215,16 @@ impl BusConfig {
 /// ~100 bytes).
 pub const COMMAND_QUEUE_FACTOR: usize = 32;
 
+/// Most bytes the received commands may hold between two polls (payloads plus a per-command
+/// allowance): a flood of large payloads is discarded and counted beyond it rather than grow
+/// the twin (1200 payloads of 512 KiB once took it from 111 to 650 MB).
+pub const COMMAND_QUEUE_BYTES: usize = 32 << 20;
+
+/// Largest payload a received command may have (bytes): a DriveCommand is 48 bytes and a
+/// SetDrive request as many; anything above is no command of the twin's, discarded and counted
+/// before it is queued.
+pub const MAX_COMMAND_BYTES: usize = 64 << 10;
+
 /// Identifies a pending service request; given back to [`Transport::respond`] exactly once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ReplyToken(pub u64);
@@ -362,11 +372,14 @@ pub(crate) mod inbox {
 
     use super::Incoming;
 
+    use super::{COMMAND_QUEUE_BYTES, MAX_COMMAND_BYTES};
+
     /// The receiving side's end; clone it for several producers.
     #[derive(Clone, Debug)]
     pub(crate) struct InboxSender {
         tx: Sender<Incoming>,
         queued: Arc<AtomicUsize>,
+        queued_bytes: Arc<AtomicUsize>,
         capacity: usize,
     }
 
@@ -375,32 +388,71 @@ pub(crate) mod inbox {
     pub(crate) struct InboxReceiver {
         rx: Receiver<Incoming>,
         queued: Arc<AtomicUsize>,
+        queued_bytes: Arc<AtomicUsize>,
+    }
+
+    /// What a command holds while it waits: its payload and names, plus the queue's own share.
+    fn held_bytes(m: &Incoming) -> usize {
+        let (name, cdr) = match m {
+            Incoming::Message { topic, cdr, .. } => (topic, cdr),
+            Incoming::Request { service, cdr, .. } => (service, cdr),
+        };
+        name.len() + cdr.len() + std::mem::size_of::<Incoming>() + 32
+    }
+
+    fn payload_len(m: &Incoming) -> usize {
+        match m {
+            Incoming::Message { cdr, .. } | Incoming::Request { cdr, .. } => cdr.len(),
+        }
     }
 
     /// Why a command was not queued.
     #[derive(Debug, PartialEq, Eq)]
     pub(crate) enum Refused {
-        /// `capacity` commands wait already.
+        /// `capacity` commands, or [`COMMAND_QUEUE_BYTES`], wait already.
         Full,
+        /// The payload is larger than [`MAX_COMMAND_BYTES`].
+        TooLarge,
         /// The node's end is gone.
         Disconnected,
     }
 
-    /// A queue that holds at most `capacity` commands (at least one).
+    /// A queue that holds at most `capacity` commands (at least one) and
+    /// [`COMMAND_QUEUE_BYTES`].
     pub(crate) fn inbox(capacity: usize) -> (InboxSender, InboxReceiver) {
         let (tx, rx) = mpsc::channel();
         let queued = Arc::new(AtomicUsize::new(0));
-        (InboxSender { tx, queued: queued.clone(), capacity: capacity.max(1) }, InboxReceiver { rx, queued })
+        let queued_bytes = Arc::new(AtomicUsize::new(0));
+        (
+            InboxSender {
+                tx,
+                queued: queued.clone(),
+                queued_bytes: queued_bytes.clone(),
+                capacity: capacity.max(1),
+            },
+            InboxReceiver { rx, queued, queued_bytes },
+        )
     }
 
     impl InboxSender {
-        /// Queues `m`, or refuses it when the queue is full (never blocks).
+        /// Queues `m`, or refuses it when its payload is too large or the queue is full, by
+        /// count or by bytes (never blocks).
         pub(crate) fn try_send(&self, m: Incoming) -> Result<(), Refused> {
+            if payload_len(&m) > MAX_COMMAND_BYTES {
+                return Err(Refused::TooLarge);
+            }
+            let bytes = held_bytes(&m);
             if self.queued.fetch_add(1, Ordering::AcqRel) >= self.capacity {
                 self.queued.fetch_sub(1, Ordering::AcqRel);
                 return Err(Refused::Full);
             }
+            if self.queued_bytes.fetch_add(bytes, Ordering::AcqRel) + bytes > COMMAND_QUEUE_BYTES {
+                self.queued_bytes.fetch_sub(bytes, Ordering::AcqRel);
+                self.queued.fetch_sub(1, Ordering::AcqRel);
+                return Err(Refused::Full);
+            }
             self.tx.send(m).map_err(|_| {
+                self.queued_bytes.fetch_sub(bytes, Ordering::AcqRel);
                 self.queued.fetch_sub(1, Ordering::AcqRel);
                 Refused::Disconnected
             })
@@ -412,6 +464,7 @@ pub(crate) mod inbox {
         pub(crate) fn try_recv(&self) -> Result<Option<Incoming>, TryRecvError> {
             match self.rx.try_recv() {
                 Ok(m) => {
+                    self.queued_bytes.fetch_sub(held_bytes(&m), Ordering::AcqRel);
                     self.queued.fetch_sub(1, Ordering::AcqRel);
                     Ok(Some(m))
                 }
@@ -444,6 +497,32 @@ pub(crate) mod inbox {
             assert_eq!(rest, [command(1), command(2), command(3)]);
             drop(tx);
             assert!(rx.try_recv().is_err(), "every sender gone, nothing left");
+        }
+
+        #[test]
+        fn holds_at_most_its_bytes_and_refuses_payloads_no_command_has() {
+            let big =
+                |n: usize| Incoming::Message { topic: "/t".into(), cdr: vec![0; n], received_unix_ns: 0 };
+            let (tx, rx) = inbox(1 << 20);
+            assert_eq!(tx.try_send(big(MAX_COMMAND_BYTES + 1)), Err(Refused::TooLarge));
+            // 60 KiB payloads: the byte budget, not the count, ends the queue.
+            let mut kept = 0;
+            while tx.try_send(big(60 << 10)).is_ok() {
+                kept += 1;
+                assert!(kept < 10_000, "the byte budget never filled");
+            }
+            let held: usize = kept * held_bytes(&big(60 << 10));
+            assert!(
+                held <= COMMAND_QUEUE_BYTES && held + held_bytes(&big(60 << 10)) > COMMAND_QUEUE_BYTES,
+                "{kept}"
+            );
+            assert_eq!(tx.try_send(big(60 << 10)), Err(Refused::Full));
+            // Taking one makes room for one; small commands still fit meanwhile.
+            assert!(rx.try_recv().unwrap().is_some());
+            tx.try_send(big(60 << 10)).unwrap();
+            assert_eq!(tx.queued_bytes.load(Ordering::Acquire), held);
+            while rx.try_recv().unwrap().is_some() {}
+            assert_eq!((tx.queued.load(Ordering::Acquire), tx.queued_bytes.load(Ordering::Acquire)), (0, 0));
         }
 
         #[test]

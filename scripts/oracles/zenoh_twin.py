@@ -25,7 +25,10 @@ Run it inside the loopback-only namespace (scripts/ci/netns.sh) while the twin r
    turn; all serialised beforehand) and checks that every one is answered with the right
    verdict, bad ones with a reason naming the faulty field;
 8. optionally (--count-all) counts every message on `**` and its payload bytes from the start
-   until the twin has been quiet for 2 s (throughput as the client receives it).
+   until the twin has been quiet for 2 s (throughput as the client receives it);
+9. alone, instead of 2-7 (--byte-flood N --byte-flood-kib K): puts N payloads of K KiB on the
+   command key as fast as it can (a byte flood no command is), then one valid command, and
+   checks that the twin still acknowledges it.
 
 Prints one JSON summary line on stdout; exit code 0 when every check held, 1 otherwise.
 """
@@ -73,6 +76,8 @@ def main():
     ap.add_argument("--target-amplitude-m", type=float, default=0.0031,
                     help="amplitude of the valid commands (use the protocol's own to change nothing)")
     ap.add_argument("--latency-commands", type=int, default=0)
+    ap.add_argument("--byte-flood", type=int, default=0)
+    ap.add_argument("--byte-flood-kib", type=int, default=512)
     ap.add_argument("--flood-s", type=float, default=0.0)
     ap.add_argument("--flood-rate", type=float, default=10000.0)
     ap.add_argument("--count-all", action="store_true",
@@ -197,6 +202,22 @@ def main():
     with lock:
         snap = {k: list(v) for k, v in got.items()}
     check_telemetry(checks, snap["clock"], snap["accel"], snap["force"], snap["image"])
+
+    if args.byte_flood:
+        # A byte flood, then a valid command: the twin still takes it (its inbox is bounded in
+        # bytes, and payloads no command has are discarded and counted before they are queued).
+        junk = bytes([0, 1, 0, 0]) + bytes(1024 * args.byte_flood_kib)
+        t0 = time.monotonic()
+        for _ in range(args.byte_flood):
+            put_cdr(junk)
+        sent_s = time.monotonic() - t0
+        command(id=777, piston=2, amplitude_m=0.002, frequency_hz=10.0, phase_rad=float("nan"), ramp_s=0.01)
+        wait(lambda: 777 in acks, 30.0)
+        with lock:
+            a = acks.get(777, [None])[0]
+        checks.check("a command after the byte flood is acknowledged", a is not None and a.accepted,
+                     f"{args.byte_flood} x {args.byte_flood_kib} KiB in {sent_s:.1f} s; ack {a}")
+        return finish(checks)
 
     # 2. a valid command: accepted, drive/state's targets follow.
     target_m = args.target_amplitude_m

@@ -232,3 +232,67 @@ fn record_over_zenoh(proto: &Path, stem: &str) {
     assert!(missing >= counted, "{stem}: {missing} missing but {counted} counted as lost");
     assert!(missing * 100 <= total, "{stem}: {missing} of {total} messages missing:\n{got:?}\n{twin:?}");
 }
+
+/// The twin's resident memory (bytes), from /proc.
+fn rss_bytes(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kib| kib * 1024)
+}
+
+/// Issue 20: 1200 payloads of 512 KiB (600 MB) on the command key from eclipse-zenoh once took
+/// the twin from 111 to 650 MB. Now no command is that large: each is discarded and counted
+/// before it is queued, the queue is bounded in bytes, the twin's resident memory stays within
+/// 100 MB of what it was before the flood, and a valid command after it is still acknowledged.
+#[test]
+fn a_byte_flood_on_the_command_key_leaves_memory_flat() {
+    if !netns::enter("a_byte_flood_on_the_command_key_leaves_memory_flat", prepare) {
+        return;
+    }
+    let python = venv_python(PY_IMPORTS);
+    let proto = protocol("bus-flood.toml");
+    let out = testkit::temp_dir!("byte-flood");
+    let config = repo_root().join("config/zenoh-peer-loopback.json5");
+    let mut sim = sim_node(&proto, &out, &["--zenoh", config.to_str().unwrap(), "--pace", "realtime"])
+        .args(["--bus-wait-s", "3"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = sim.id();
+    std::thread::sleep(Duration::from_secs(4));
+    let before = rss_bytes(pid).expect("the twin's VmRSS");
+    let done = std::sync::Arc::new(AtomicBool::new(false));
+    let sampler = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            let mut peak = 0;
+            while !done.load(Ordering::SeqCst) {
+                peak = peak.max(rss_bytes(pid).unwrap_or(0));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            peak
+        })
+    };
+    let py = Command::new(&python)
+        .arg(testkit::oracle("zenoh_twin.py"))
+        .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "60", "--no-service"])
+        .args(["--byte-flood", "1200", "--byte-flood-kib", "512"])
+        .output()
+        .unwrap();
+    done.store(true, Ordering::SeqCst);
+    let peak = sampler.join().unwrap();
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(120), "sim_node run --zenoh");
+    eprintln!("twin RSS before the flood {} MB, peak during it {} MB\n{py_out}", before >> 20, peak >> 20);
+    assert!(py.status.success(), "zenoh_twin.py --byte-flood failed:\n{py_out}\n{py_err}");
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+    assert!(peak < before + (100 << 20), "the twin grew from {} MB to {} MB", before >> 20, peak >> 20);
+    let rep = report(&out, "bus-flood");
+    let z = &rep["transports"]["zenoh"];
+    // Zenoh's own congestion control drops part of the flood before it reaches the twin; what
+    // arrives is discarded and counted, all but the valid command.
+    let (received, discarded) = (z["received"].as_u64().unwrap(), z["discarded"].as_u64().unwrap());
+    assert!(discarded >= 1 && discarded == received - 1, "not every payload that arrived was discarded: {z}");
+}

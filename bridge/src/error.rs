@@ -72,8 +72,11 @@ pub enum RecordError {
         id: u16,
     },
 
-    /// More channels than MCAP's 16-bit channel ids allow.
-    #[error("too many channels: MCAP allows at most 65535")]
+    /// More channels than the MCAP writer can number ([`crate::record::MAX_CHANNELS`]).
+    #[error(
+        "too many channels: a recording holds at most 65534 (MCAP channel ids are u16 and the writer \
+         numbers them from 1)"
+    )]
     TooManyChannels,
 
     /// Any other error reported by the MCAP writer.

@@ -98,6 +98,11 @@ impl Default for RecorderOptions {
     }
 }
 
+/// The most channels one recording can hold: MCAP channel ids are u16, the mcap writer numbers
+/// them from 1 and cannot issue 65 535 (it overflows on the id after it). The same holds for
+/// schemas. Refused with [`RecordError::TooManyChannels`], never a panic.
+pub const MAX_CHANNELS: usize = u16::MAX as usize - 1;
+
 /// A channel (topic) of one [`McapRecorder`], returned by [`McapRecorder::add_channel`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ChannelId(u16);
@@ -300,7 +305,7 @@ impl McapRecorder {
                 return Err(RecordError::SchemaConflict { name: schema_name.to_owned() });
             }
         }
-        if self.channels.len() >= usize::from(u16::MAX) {
+        if self.channels.len() >= MAX_CHANNELS {
             return Err(RecordError::TooManyChannels);
         }
 

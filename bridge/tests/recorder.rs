@@ -226,3 +226,24 @@ fn disk_full_is_an_error_not_a_panic() {
     // Nor does dropping one whose header never left the write buffer (finish fails in drop).
     drop(McapRecorder::create(dev_full, small_chunks()).unwrap());
 }
+
+#[test]
+fn the_channel_after_the_last_the_writer_can_number_is_refused_not_a_panic() {
+    let path = temp_path("max-channels.mcap");
+    let mut rec = McapRecorder::create(&path, small_chunks()).unwrap();
+    for i in 0..bridge::record::MAX_CHANNELS {
+        rec.add_channel(&format!("/t{i}"), STRING_TYPE, STRING_SCHEMA, QOS_YAML, STRING_HASH).unwrap();
+    }
+    // The 65 535th: the mcap writer would overflow numbering it (a panic before the check).
+    let e = rec.add_channel("/one_more", STRING_TYPE, STRING_SCHEMA, QOS_YAML, STRING_HASH).unwrap_err();
+    assert!(matches!(e, RecordError::TooManyChannels), "{e}");
+    assert!(e.to_string().contains("at most 65534"), "{e}");
+    // The recording is still good: a message on the last channel, finished, read back.
+    let last = rec.add_channel("/t65533", STRING_TYPE, STRING_SCHEMA, QOS_YAML, STRING_HASH).unwrap();
+    assert_eq!(last.mcap_id(), 65534);
+    rec.write(last, 1, 1, &string_cdr("x")).unwrap();
+    let summary = rec.finish().unwrap();
+    assert_eq!(summary.message_count, 1);
+    let channels = testkit::recording::summary(&std::fs::read(&path).unwrap()).channels.len();
+    assert_eq!(channels, bridge::record::MAX_CHANNELS);
+}

@@ -230,7 +230,7 @@ impl ReplaySink for NoRerun {
 
 /// The wait before the first message on the bus: `--bus-wait-s`, or with `--wait-subscribers`
 /// until the subscribers are there (at most `--bus-wait-s`).
-fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFilter) -> Result<()> {
+fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, topics: &TopicFilter) -> Result<()> {
     let wait = Duration::from_secs_f64(args.bus_wait_s);
     if args.wait_subscribers == 0 {
         std::thread::sleep(wait);
@@ -238,7 +238,7 @@ fn wait_for_bus(bus: &BusSink, args: &ReplayArgs, bytes: &[u8], topics: &TopicFi
     }
     // The topics that have messages to replay (a channel may have none, e.g. /diagnostics).
     let mut names = std::collections::BTreeSet::new();
-    replay::read_mcap(&args.file, bytes, |ev| {
+    replay::read_mcap_file(&args.file, |ev| {
         if let replay::McapEvent::Message(m) = ev {
             if topics.keeps(&m.channel.topic) && !names.contains(&m.channel.topic) {
                 names.insert(m.channel.topic.clone());
@@ -398,14 +398,16 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
     }
     let catalogue =
         Catalogue::new(&args.namespace).with_context(|| format!("--namespace {}", args.namespace))?;
-    let bytes = replay::load(&args.file)?;
+    // Open, empty or not MCAP: refused (exit code 2) before any bus is joined. The replay
+    // streams the file: it is never read into memory whole.
+    replay::check_file(&args.file)?;
 
     let transports = open_transports(&args, &catalogue)?;
     let mut bus = (!transports.is_empty()).then(|| BusSink::new(transports, catalogue.clone()));
     let mut copy = args.to_mcap.as_deref().map(McapCopySink::new);
     let mut rerun = open_rerun(&args.rerun, &catalogue)?;
     if let Some(b) = bus.as_ref() {
-        wait_for_bus(b, &args, &bytes, &options.topics)?;
+        wait_for_bus(b, &args, &options.topics)?;
     }
     let mut sinks: Vec<&mut dyn ReplaySink> = Vec::new();
     if let Some(b) = bus.as_mut() {
@@ -421,7 +423,7 @@ fn replay_cmd(args: ReplayArgs) -> Result<i32> {
         // Every sink asked for is open (`has_sink` above), so this is a bug, reported as one.
         bail!("internal error: no sink open although one was asked for");
     }
-    let result = replay::replay(&args.file, &bytes, &options, &mut sinks);
+    let result = replay::replay_file(&args.file, &options, &mut sinks);
     drop(sinks);
     // Whatever happened, flush what the transports still queue (reliable readers get the last
     // messages) before the process ends.

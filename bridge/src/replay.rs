@@ -1,14 +1,20 @@
 //! Replay of MCAP recordings (the twin's own, or any that follows the rosbag2 convention).
 //!
-//! [`read_mcap`] walks a recording in file order and hands each schema-linked channel,
-//! metadata record and message to a callback, without decoding payloads: unknown types pass
-//! through as raw bytes. A damaged file (truncated by a crash, a corrupt chunk) is read up to
-//! the last record that could be read, and the [`ReadReport`] says where it stopped; a file
-//! that is empty or not MCAP at all is an error ([`ReplayError`]), never a panic.
+//! [`read_mcap_file`] (and [`read_mcap`] for bytes in memory) walks a recording in file order
+//! and hands each schema-linked channel, metadata record and message to a callback, without
+//! decoding payloads: unknown types pass through as raw bytes. It streams: memory is one chunk
+//! (compressed and decompressed) plus a 1 MiB read block and the channel table, whatever the
+//! size of the file, and every length read from the file is checked before anything is
+//! allocated for it. A damaged file (truncated by a crash, a corrupt chunk, a length field that
+//! points past its record) is read up to the last record that could be read, and the
+//! [`ReadReport`] says where it stopped; a file that is empty or not MCAP at all is an error
+//! ([`ReplayError`]), never a panic.
 //!
-//! [`replay`] drives any number of [`ReplaySink`]s from a recording: with the recorded timing
-//! at a rate factor (or as fast as possible), from a start offset, within a window, for chosen
-//! topics, looping if asked. The sinks are:
+//! [`replay_file`] (and [`replay`] for bytes in memory) drives any number of [`ReplaySink`]s
+//! from a recording: with the recorded timing at a rate factor (or as fast as possible), from a
+//! start offset, within a window, for chosen topics, looping if asked. Each pass reads the file
+//! again from its start; what a replay keeps from message to message and pass to pass is
+//! bounded (the lateness statistics are a fixed-size histogram). The sinks are:
 //!
 //! - [`BusSink`]: publishes onto the bus through every [`Transport`] it holds (DDS, Zenoh),
 //!   `/clock` from the recording (synthesised from the message times when it has none);
@@ -16,17 +22,25 @@
 //!   metadata, metadata records and messages byte for byte (sequence and times kept);
 //! - the Rerun logger (`crate::rerun_sink`, feature `rerun`).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::records::{MessageHeader, Metadata};
 use msgs::catalogue::{Catalogue, TopicKey};
 
 use crate::bus::{BusError, Transport};
+use crate::record::MAX_CHANNELS;
+
+mod read;
+
+pub use read::{
+    check_file, load, read_mcap, read_mcap_file, read_mcap_from, Flow, McapEvent, ReadReport, ReplayChannel,
+    ReplayMessage, ReplaySchema, Truncation, READ_BLOCK_BYTES, RECORD_LENGTH_LIMIT_BYTES,
+};
 
 /// Everything that can go wrong while replaying.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +49,14 @@ pub enum ReplayError {
     /// The recording could not be opened or read.
     #[error("cannot read {}", path.display())]
     Open {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// Reading the recording failed part way (an I/O error, not damage to the file).
+    #[error("reading {}", path.display())]
+    Read {
         /// The file.
         path: PathBuf,
         /// The operating system's error.
@@ -83,275 +105,6 @@ pub enum ReplayError {
         /// What went wrong.
         message: String,
     },
-}
-
-/// A channel of the recording, with its schema.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ReplayChannel {
-    /// Channel id in the source file.
-    pub id: u16,
-    /// Topic name.
-    pub topic: String,
-    /// Schema (type) name, e.g. `sensor_msgs/msg/Imu`; empty when the channel has no schema.
-    pub schema_name: String,
-    /// Schema encoding, e.g. `ros2msg`; empty without a schema.
-    pub schema_encoding: String,
-    /// Schema data (for `ros2msg`, the concatenated definition text).
-    pub schema_data: Vec<u8>,
-    /// Message encoding, e.g. `cdr`.
-    pub message_encoding: String,
-    /// Channel metadata (rosbag2: `offered_qos_profiles`, `topic_type_hash`).
-    pub metadata: BTreeMap<String, String>,
-}
-
-/// One message of the recording, borrowed from the reader.
-#[derive(Debug, Clone, Copy)]
-pub struct ReplayMessage<'a> {
-    /// Its channel.
-    pub channel: &'a ReplayChannel,
-    /// Sequence number as recorded.
-    pub sequence: u32,
-    /// Log time (ns; for the twin, simulated time).
-    pub log_time_ns: u64,
-    /// Publish time (ns).
-    pub publish_time_ns: u64,
-    /// Payload as recorded (for ROS 2: CDR with its 4-byte encapsulation header).
-    pub data: &'a [u8],
-}
-
-/// What [`read_mcap`] hands its callback, in file order.
-#[derive(Debug, Clone, Copy)]
-pub enum McapEvent<'a> {
-    /// The file header.
-    Header {
-        /// Profile, `ros2` for rosbag2 recordings.
-        profile: &'a str,
-        /// Writing library.
-        library: &'a str,
-    },
-    /// A channel (with its schema), before its first message.
-    Channel(&'a ReplayChannel),
-    /// A metadata record (the twin writes one named `spacegrains`).
-    Metadata {
-        /// Record name.
-        name: &'a str,
-        /// Key/value pairs.
-        values: &'a BTreeMap<String, String>,
-    },
-    /// A message.
-    Message(ReplayMessage<'a>),
-}
-
-/// Whether [`read_mcap`] should read on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Flow {
-    /// Read on.
-    Continue,
-    /// Stop here (e.g. past the end of a window).
-    Stop,
-}
-
-/// Where reading stopped early because the file is damaged.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Truncation {
-    /// Messages read before the damage.
-    pub after_messages: u64,
-    /// Log time of the last message read (ns), if any.
-    pub last_log_time_ns: Option<u64>,
-    /// What the MCAP reader reported.
-    pub reason: String,
-}
-
-impl std::fmt::Display for Truncation {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.last_log_time_ns {
-            Some(t) => write!(
-                f,
-                "stopped after {} messages (last log time {:.6} s): {}",
-                self.after_messages,
-                t as f64 * 1e-9,
-                self.reason
-            ),
-            None => write!(f, "stopped before the first message: {}", self.reason),
-        }
-    }
-}
-
-/// What [`read_mcap`] read.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct ReadReport {
-    /// Messages handed to the callback.
-    pub messages: u64,
-    /// Channels seen.
-    pub channels: usize,
-    /// Messages skipped because their channel was never defined.
-    pub unknown_channel_messages: u64,
-    /// Earliest and latest log time seen (ns).
-    pub log_time_range_ns: Option<(u64, u64)>,
-    /// Set when the file is damaged: how far it could be read.
-    pub truncated: Option<Truncation>,
-    /// Whether the callback stopped the reading ([`Flow::Stop`]).
-    pub stopped_by_caller: bool,
-}
-
-/// Reads a whole recording into memory, checking that it is one.
-///
-/// # Errors
-/// [`ReplayError::Open`], [`ReplayError::Empty`], [`ReplayError::NotMcap`].
-pub fn load(path: &Path) -> Result<Vec<u8>, ReplayError> {
-    let bytes =
-        std::fs::read(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
-    check_magic(path, &bytes)?;
-    Ok(bytes)
-}
-
-fn check_magic(path: &Path, bytes: &[u8]) -> Result<(), ReplayError> {
-    if bytes.is_empty() {
-        return Err(ReplayError::Empty { path: path.to_path_buf() });
-    }
-    if !bytes.starts_with(mcap::MAGIC) {
-        let shown: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
-        return Err(ReplayError::NotMcap { path: path.to_path_buf(), first_bytes: shown.join(" ") });
-    }
-    Ok(())
-}
-
-/// Walks the recording `bytes` (the whole file) in file order, calling `on_event` for the
-/// header, each channel (once, before its first message), each metadata record and each
-/// message. Summary records are not re-read. Errors of the callback are returned as they are;
-/// damage to the file ends the walk with [`ReadReport::truncated`] set.
-///
-/// # Errors
-/// [`ReplayError::Empty`] or [`ReplayError::NotMcap`] for `bytes` that are no MCAP file (the
-/// `path` is only for the message), or the callback's error.
-pub fn read_mcap(
-    path: &Path,
-    bytes: &[u8],
-    mut on_event: impl FnMut(McapEvent<'_>) -> Result<Flow, ReplayError>,
-) -> Result<ReadReport, ReplayError> {
-    check_magic(path, bytes)?;
-    let mut report = ReadReport::default();
-    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-    let mut channels: HashMap<u16, Arc<ReplayChannel>> = HashMap::new();
-    let mut reader = Records::new(bytes);
-    let mut last_log_time = None;
-    while let Some(record) = reader.next_record() {
-        let record = match record {
-            Ok(r) => r,
-            Err(e) => {
-                report.truncated = Some(Truncation {
-                    after_messages: report.messages,
-                    last_log_time_ns: last_log_time,
-                    reason: e.to_string(),
-                });
-                break;
-            }
-        };
-        let flow = match record {
-            Record::Header(h) => on_event(McapEvent::Header { profile: &h.profile, library: &h.library })?,
-            Record::Schema { header, data } => {
-                schemas.entry(header.id).or_insert((header.name, header.encoding, data.into_owned()));
-                Flow::Continue
-            }
-            Record::Channel(c) => {
-                if channels.contains_key(&c.id) {
-                    continue;
-                }
-                let (schema_name, schema_encoding, schema_data) =
-                    schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                let channel = Arc::new(ReplayChannel {
-                    id: c.id,
-                    topic: c.topic,
-                    schema_name,
-                    schema_encoding,
-                    schema_data,
-                    message_encoding: c.message_encoding,
-                    metadata: c.metadata,
-                });
-                channels.insert(c.id, channel.clone());
-                report.channels = channels.len();
-                on_event(McapEvent::Channel(&channel))?
-            }
-            Record::Metadata(m) => on_event(McapEvent::Metadata { name: &m.name, values: &m.metadata })?,
-            Record::Message { header, data } => {
-                let Some(channel) = channels.get(&header.channel_id) else {
-                    report.unknown_channel_messages += 1;
-                    continue;
-                };
-                report.messages += 1;
-                last_log_time = Some(header.log_time);
-                report.log_time_range_ns = Some(match report.log_time_range_ns {
-                    None => (header.log_time, header.log_time),
-                    Some((a, b)) => (a.min(header.log_time), b.max(header.log_time)),
-                });
-                on_event(McapEvent::Message(ReplayMessage {
-                    channel,
-                    sequence: header.sequence,
-                    log_time_ns: header.log_time,
-                    publish_time_ns: header.publish_time,
-                    data: &data,
-                }))?
-            }
-            // Past the data section the summary repeats what was read.
-            Record::DataEnd(_) => break,
-            _ => Flow::Continue,
-        };
-        if flow == Flow::Stop {
-            report.stopped_by_caller = true;
-            break;
-        }
-    }
-    Ok(report)
-}
-
-/// Largest record or (decompressed) chunk the reader accepts: a corrupt length field must
-/// not make it allocate without bound.
-pub const RECORD_LENGTH_LIMIT_BYTES: usize = 512 * 1024 * 1024;
-
-/// The records of a file, chunks unpacked, each chunk's CRC checked before any of its records
-/// is used (so a corrupt chunk stops the reading instead of yielding garbage).
-struct Records<'a> {
-    rest: &'a [u8],
-    reader: mcap::sans_io::LinearReader,
-    done: bool,
-}
-
-impl<'a> Records<'a> {
-    fn new(bytes: &'a [u8]) -> Self {
-        let options = mcap::sans_io::LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(RECORD_LENGTH_LIMIT_BYTES);
-        Self { rest: bytes, reader: mcap::sans_io::LinearReader::new_with_options(options), done: false }
-    }
-
-    fn next_record(&mut self) -> Option<Result<Record<'static>, mcap::McapError>> {
-        if self.done {
-            return None;
-        }
-        while let Some(event) = self.reader.next_event() {
-            match event {
-                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
-                    let len = need.min(self.rest.len());
-                    self.reader.insert(len).copy_from_slice(&self.rest[..len]);
-                    self.reader.notify_read(len);
-                    self.rest = &self.rest[len..];
-                }
-                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
-                    let parsed = mcap::parse_record(opcode, data).map(Record::into_owned);
-                    if parsed.is_err() {
-                        self.done = true;
-                    }
-                    return Some(parsed);
-                }
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e));
-                }
-            }
-        }
-        self.done = true;
-        None
-    }
 }
 
 /// Receives what a replay reads. Every method but [`ReplaySink::message`] has a default that
@@ -433,6 +186,11 @@ impl Default for ReplayOptions {
 }
 
 impl ReplayOptions {
+    /// Whether the stop flag is set.
+    fn stopped(&self) -> bool {
+        self.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+    }
+
     /// Checks the options' ranges.
     ///
     /// # Errors
@@ -500,6 +258,91 @@ impl Lateness {
     }
 }
 
+/// Lateness samples in a histogram of fixed size, so that a looping replay keeps the same
+/// memory however many messages it hands over: 128 buckets per power of two of nanoseconds
+/// (7 424 counters, 58 KiB), exact below 256 ns. A quantile is reported as the upper end of its
+/// bucket, at most 1/128 (0.8 %) above the exact one and never below it; the maximum is exact.
+#[derive(Debug, Clone)]
+pub struct LatenessHistogram {
+    counts: Box<[u64]>,
+    total: u64,
+    max_ns: u64,
+}
+
+/// Buckets per power of two (the relative resolution is 1 / this).
+const LATENESS_SUB_BUCKETS: usize = 128;
+const LATENESS_SUB_BUCKET_BITS: u32 = LATENESS_SUB_BUCKETS.trailing_zeros();
+/// 256 exact buckets, then 128 for each power of two from 2^8 to 2^63.
+const LATENESS_BUCKETS: usize = LATENESS_SUB_BUCKETS * (64 - LATENESS_SUB_BUCKET_BITS as usize + 1);
+
+impl Default for LatenessHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatenessHistogram {
+    /// An empty histogram.
+    pub fn new() -> Self {
+        Self { counts: vec![0; LATENESS_BUCKETS].into_boxed_slice(), total: 0, max_ns: 0 }
+    }
+
+    fn bucket(ns: u64) -> usize {
+        let bits = 64 - ns.leading_zeros();
+        if bits <= LATENESS_SUB_BUCKET_BITS + 1 {
+            return ns as usize;
+        }
+        let shift = bits - LATENESS_SUB_BUCKET_BITS - 1;
+        let mantissa = (ns >> shift) as usize; // in 128..256
+        (shift as usize + 1) * LATENESS_SUB_BUCKETS + mantissa - LATENESS_SUB_BUCKETS
+    }
+
+    /// The largest value (ns) that falls into bucket `i`.
+    fn upper_ns(i: usize) -> u64 {
+        if i < 2 * LATENESS_SUB_BUCKETS {
+            return i as u64;
+        }
+        let shift = (i / LATENESS_SUB_BUCKETS - 1) as u32;
+        let mantissa = (LATENESS_SUB_BUCKETS + i % LATENESS_SUB_BUCKETS) as u64;
+        (mantissa << shift) + ((1u64 << shift) - 1)
+    }
+
+    /// Adds one sample.
+    pub fn record(&mut self, late: Duration) {
+        let ns = u64::try_from(late.as_nanos()).unwrap_or(u64::MAX);
+        if let Some(c) = self.counts.get_mut(Self::bucket(ns)) {
+            *c += 1;
+        }
+        self.total += 1;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    /// Samples recorded.
+    pub fn count(&self) -> u64 {
+        self.total
+    }
+
+    /// The quantiles that [`Lateness::of`] gives, from the histogram (same ranks); zeros when
+    /// empty.
+    pub fn summary(&self) -> Lateness {
+        if self.total == 0 {
+            return Lateness::default();
+        }
+        let at = |q: f64| {
+            let rank = ((self.total - 1) as f64 * q).round() as u64;
+            let mut seen = 0u64;
+            for (i, &c) in self.counts.iter().enumerate() {
+                seen += c;
+                if seen > rank {
+                    return Self::upper_ns(i).min(self.max_ns) as f64 * 1e-9;
+                }
+            }
+            self.max_ns as f64 * 1e-9
+        };
+        Lateness { median_s: at(0.5), p90_s: at(0.9), p99_s: at(0.99), max_s: self.max_ns as f64 * 1e-9 }
+    }
+}
+
 /// What a replay did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReplayReport {
@@ -538,12 +381,32 @@ fn wait_until(target: Instant) {
     }
 }
 
-/// Replays the recording `bytes` (read from `path`) into `sinks` (see the module docs).
+/// Replays the recording at `path` into `sinks` (see the module docs), streaming it from the
+/// file: a first pass finds the time range, each replay pass reads the file again from its
+/// start. Memory does not grow with the file, the number of messages or the passes.
 ///
 /// Message times are taken from the log times; the window starts at the earliest log time
 /// plus `start_s`. At rate `r`, a message of log time `t` is handed over at
 /// `wall_start + (t − window_start) / r`, or at once if that has passed (messages recorded
 /// out of order go out as soon as they are read).
+///
+/// # Errors
+/// As [`ReplayOptions::validate`], [`read_mcap_file`] or a sink's error.
+pub fn replay_file(
+    path: &Path,
+    options: &ReplayOptions,
+    sinks: &mut [&mut dyn ReplaySink],
+) -> Result<ReplayReport, ReplayError> {
+    let open = || {
+        let file =
+            File::open(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
+        Ok(std::io::BufReader::with_capacity(64 * 1024, file))
+    };
+    replay_from(path, open, options, sinks)
+}
+
+/// Replays the recording `bytes` (a whole file in memory, read from `path`) into `sinks`, as
+/// [`replay_file`] does.
 ///
 /// # Errors
 /// As [`ReplayOptions::validate`], [`read_mcap`] or a sink's error.
@@ -553,13 +416,23 @@ pub fn replay(
     options: &ReplayOptions,
     sinks: &mut [&mut dyn ReplaySink],
 ) -> Result<ReplayReport, ReplayError> {
+    replay_from(path, || Ok(bytes), options, sinks)
+}
+
+/// The replay over a source that `open` opens afresh for each pass.
+fn replay_from<R: Read>(
+    path: &Path,
+    mut open: impl FnMut() -> Result<R, ReplayError>,
+    options: &ReplayOptions,
+    sinks: &mut [&mut dyn ReplaySink],
+) -> Result<ReplayReport, ReplayError> {
     options.validate()?;
     // First pass, without decoding: the recording's time range.
-    let scan = read_mcap(path, bytes, |_| Ok(Flow::Continue))?;
+    let scan = read_mcap_from(path, open()?, |_| Ok(Flow::Continue))?;
     let mut report = ReplayReport { truncated: scan.truncated.clone(), ..ReplayReport::default() };
     let Some((first_ns, last_ns)) = scan.log_time_range_ns else {
         // Nothing to replay; still pass the channels and metadata on (an empty copy stays valid).
-        read_mcap(path, bytes, |ev| forward_meta(ev, &options.topics, sinks))?;
+        read_mcap_from(path, open()?, |ev| forward_meta(ev, &options.topics, sinks))?;
         for sink in sinks.iter_mut() {
             sink.finish()?;
         }
@@ -572,57 +445,17 @@ pub fn replay(
     };
     report.window_ns = (start_ns, end_ns);
     let span_ns = end_ns.saturating_sub(start_ns);
-    let mut lateness_s: Vec<f64> = Vec::new();
+    let mut lateness = LatenessHistogram::new();
     let mut pass = 0u32;
-    let stopped = || options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
-    'passes: loop {
+    loop {
         let loop_offset_ns = span_ns.saturating_mul(u64::from(pass));
-        // The schedule starts with the first message of the window, once the sinks have taken
-        // the channels and metadata (creating files, sending a blueprint, ...).
-        let mut wall_start: Option<Instant> = None;
-        let first_pass = pass == 0;
-        let mut stop_now = false;
-        read_mcap(path, bytes, |ev| {
-            if first_pass {
-                forward_meta(ev, &options.topics, sinks)?;
-            }
-            let McapEvent::Message(msg) = ev else { return Ok(Flow::Continue) };
-            if stopped() {
-                stop_now = true;
-                return Ok(Flow::Stop);
-            }
-            if msg.log_time_ns < start_ns
-                || msg.log_time_ns >= end_ns
-                || !options.topics.keeps(&msg.channel.topic)
-            {
-                return Ok(Flow::Continue);
-            }
-            // A window that starts before its first message waits that gap too.
-            let start = *wall_start.get_or_insert_with(Instant::now);
-            if first_pass && report.schedule_start.is_none() {
-                report.schedule_start = Some(start);
-            }
-            let target = options.rate.map(|rate| {
-                let dt_s = (msg.log_time_ns - start_ns) as f64 * 1e-9 / rate;
-                start + Duration::from_secs_f64(dt_s)
-            });
-            if let Some(target) = target {
-                wait_until(target);
-            }
-            for sink in sinks.iter_mut() {
-                sink.message(&msg, loop_offset_ns)?;
-            }
-            if let Some(target) = target {
-                lateness_s.push(Instant::now().saturating_duration_since(target).as_secs_f64());
-            }
-            report.messages += 1;
-            *report.per_topic.entry(msg.channel.topic.clone()).or_insert(0) += 1;
-            Ok(Flow::Continue)
-        })?;
+        let pass_plan = Pass { first: pass == 0, start_ns, end_ns, loop_offset_ns };
+        let (wall_start, stop_now) =
+            replay_pass(path, open()?, options, &pass_plan, sinks, &mut report, &mut lateness)?;
         pass += 1;
         report.passes = pass;
-        if stop_now || stopped() || (options.passes != 0 && pass >= options.passes) {
-            break 'passes;
+        if stop_now || options.stopped() || (options.passes != 0 && pass >= options.passes) {
+            break;
         }
         // Wait for the end of the window before the next pass starts over.
         if let (Some(rate), Some(start)) = (options.rate, wall_start) {
@@ -633,9 +466,79 @@ pub fn replay(
         sink.finish()?;
     }
     if options.rate.is_some() {
-        report.lateness = Some(Lateness::of(&mut lateness_s));
+        report.lateness = Some(lateness.summary());
     }
     Ok(report)
+}
+
+/// One pass over the window.
+struct Pass {
+    /// The first pass also hands the header, channels and metadata on.
+    first: bool,
+    start_ns: u64,
+    end_ns: u64,
+    /// Added to the message times (the window's length times the passes before).
+    loop_offset_ns: u64,
+}
+
+/// Hands the window's messages to the sinks on schedule; returns when the pass's schedule
+/// started (paced replays that reached a message) and whether the stop flag ended it.
+fn replay_pass(
+    path: &Path,
+    source: impl Read,
+    options: &ReplayOptions,
+    pass: &Pass,
+    sinks: &mut [&mut dyn ReplaySink],
+    report: &mut ReplayReport,
+    lateness: &mut LatenessHistogram,
+) -> Result<(Option<Instant>, bool), ReplayError> {
+    // The schedule starts with the first message of the window, once the sinks have taken
+    // the channels and metadata (creating files, sending a blueprint, ...).
+    let mut wall_start: Option<Instant> = None;
+    let mut stop_now = false;
+    read_mcap_from(path, source, |ev| {
+        if pass.first {
+            forward_meta(ev, &options.topics, sinks)?;
+        }
+        let McapEvent::Message(msg) = ev else { return Ok(Flow::Continue) };
+        if options.stopped() {
+            stop_now = true;
+            return Ok(Flow::Stop);
+        }
+        if msg.log_time_ns < pass.start_ns
+            || msg.log_time_ns >= pass.end_ns
+            || !options.topics.keeps(&msg.channel.topic)
+        {
+            return Ok(Flow::Continue);
+        }
+        // A window that starts before its first message waits that gap too.
+        let start = *wall_start.get_or_insert_with(Instant::now);
+        if pass.first && report.schedule_start.is_none() {
+            report.schedule_start = Some(start);
+        }
+        let target = options.rate.map(|rate| {
+            let dt_s = (msg.log_time_ns - pass.start_ns) as f64 * 1e-9 / rate;
+            start + Duration::from_secs_f64(dt_s)
+        });
+        if let Some(target) = target {
+            wait_until(target);
+        }
+        for sink in sinks.iter_mut() {
+            sink.message(&msg, pass.loop_offset_ns)?;
+        }
+        if let Some(target) = target {
+            lateness.record(Instant::now().saturating_duration_since(target));
+        }
+        report.messages += 1;
+        match report.per_topic.get_mut(&msg.channel.topic) {
+            Some(n) => *n += 1,
+            None => {
+                report.per_topic.insert(msg.channel.topic.clone(), 1);
+            }
+        }
+        Ok(Flow::Continue)
+    })?;
+    Ok((wall_start, stop_now))
 }
 
 fn forward_meta(
@@ -747,7 +650,12 @@ impl ReplaySink for BusSink {
         }
         let stamp_ns = msg.publish_time_ns.saturating_add(loop_offset_ns) as i64;
         if !self.publish(&msg.channel.topic, stamp_ns, msg.data)? {
-            *self.not_on_bus.entry(msg.channel.topic.clone()).or_insert(0) += 1;
+            match self.not_on_bus.get_mut(&msg.channel.topic) {
+                Some(n) => *n += 1,
+                None => {
+                    self.not_on_bus.insert(msg.channel.topic.clone(), 1);
+                }
+            }
         }
         Ok(())
     }
@@ -762,6 +670,10 @@ pub struct McapCopySink {
     chunk_size_bytes: u64,
     /// Source channel id → output channel id.
     channels: HashMap<u16, u16>,
+    /// Ids the writer has issued: it numbers schemas and channels 1, 2, … and cannot issue
+    /// 65 535 (mcap 0.26 overflows there), so at most [`MAX_CHANNELS`] of each.
+    schema_ids: HashSet<u16>,
+    channel_ids: HashSet<u16>,
     /// Messages written.
     pub messages: u64,
 }
@@ -774,6 +686,8 @@ impl McapCopySink {
             writer: None,
             chunk_size_bytes: mcap::WriteOptions::DEFAULT_CHUNK_SIZE,
             channels: HashMap::new(),
+            schema_ids: HashSet::new(),
+            channel_ids: HashSet::new(),
             messages: 0,
         }
     }
@@ -819,15 +733,33 @@ impl ReplaySink for McapCopySink {
     }
 
     fn channel(&mut self, channel: &ReplayChannel) -> Result<(), ReplayError> {
+        // Checked before the writer is asked: it panics on the id after the last it can issue.
+        // (Refused at the limit even when the writer would have merged this channel or schema
+        // with an identical one.)
+        for (what, issued) in [("channels", &self.channel_ids), ("schemas", &self.schema_ids)] {
+            if issued.len() >= MAX_CHANNELS {
+                return Err(self.err(format!(
+                    "channel {} ({}): the copy already holds {} {what}, the most an MCAP file written \
+                     by the mcap crate can (ids are u16, numbered from 1)",
+                    channel.id,
+                    channel.topic,
+                    issued.len()
+                )));
+            }
+        }
         let w = self.writer()?;
-        let schema_id = if channel.schema_name.is_empty() {
-            Ok(0)
-        } else {
-            w.add_schema(&channel.schema_name, &channel.schema_encoding, &channel.schema_data)
+        let schema_id = match &channel.schema {
+            None => Ok(0),
+            Some(s) => w.add_schema(&s.name, &s.encoding, &s.data),
         };
-        let id = schema_id
-            .and_then(|s| w.add_channel(s, &channel.topic, &channel.message_encoding, &channel.metadata))
-            .map_err(|e| self.err(e))?;
+        let ids = schema_id.and_then(|s| {
+            w.add_channel(s, &channel.topic, &channel.message_encoding, &channel.metadata).map(|c| (s, c))
+        });
+        let (schema_id, id) = ids.map_err(|e| self.err(e))?;
+        if schema_id != 0 {
+            self.schema_ids.insert(schema_id);
+        }
+        self.channel_ids.insert(id);
         self.channels.insert(channel.id, id);
         Ok(())
     }
@@ -896,6 +828,39 @@ mod tests {
         let l = Lateness::of(&mut v);
         assert_eq!((l.median_s, l.p90_s, l.p99_s, l.max_s), (50.0, 90.0, 99.0, 100.0));
         assert_eq!(Lateness::of(&mut []), Lateness::default());
+    }
+
+    #[test]
+    fn lateness_histogram_is_within_its_resolution_of_the_exact_quantiles() {
+        for n in [1usize, 2, 7, 1000, 100_000] {
+            // Deterministic samples from 0 to ~10 s, most of them small (as lateness is).
+            let mut state = 0x2545_f491_4f6c_dd1d_u64 ^ n as u64;
+            let mut exact = Vec::with_capacity(n);
+            let mut h = LatenessHistogram::new();
+            for _ in 0..n {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let ns = (state % 10_000_000_000) >> (state % 33);
+                h.record(Duration::from_nanos(ns));
+                exact.push(ns as f64 * 1e-9);
+            }
+            let e = Lateness::of(&mut exact);
+            let got = h.summary();
+            assert_eq!(h.count(), n as u64);
+            assert_eq!(got.max_s, e.max_s, "n = {n}");
+            for (g, x) in [(got.median_s, e.median_s), (got.p90_s, e.p90_s), (got.p99_s, e.p99_s)] {
+                assert!(g >= x && g <= x * (1.0 + 1.0 / 128.0) + 1e-12, "n = {n}: {g} against {x}");
+            }
+        }
+        assert_eq!(LatenessHistogram::new().summary(), Lateness::default());
+        // Every bucket's upper end maps back to that bucket, and the next value to the next one.
+        for i in 0..LATENESS_BUCKETS - 1 {
+            let u = LatenessHistogram::upper_ns(i);
+            assert_eq!(LatenessHistogram::bucket(u), i);
+            assert_eq!(LatenessHistogram::bucket(u + 1), i + 1);
+        }
+        assert_eq!(LatenessHistogram::bucket(u64::MAX), LATENESS_BUCKETS - 1);
     }
 
     #[test]

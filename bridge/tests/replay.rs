@@ -336,3 +336,45 @@ fn every_cut_and_corruption_is_handled_without_panic() {
         assert!(r.is_ok(), "corruption at {at}: {r:?}");
     }
 }
+
+/// A valid recording with 65 535 channels (ids 1 … 65 535, one schema, one message).
+fn many_channels(name: &str) -> std::path::PathBuf {
+    let path = temp_path(name);
+    let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut w = mcap::Writer::with_options(file, mcap::WriteOptions::new().profile("ros2")).unwrap();
+    let schema = w.add_schema(STRING_TYPE, "ros2msg", STRING_SCHEMA.as_bytes()).unwrap();
+    let metadata = BTreeMap::from([("offered_qos_profiles".to_string(), QOS_YAML.to_string())]);
+    for id in 1..=u16::MAX {
+        w.add_channel_with_id(id, schema, &format!("/t{id}"), "cdr", &metadata).unwrap();
+    }
+    let header =
+        mcap::records::MessageHeader { channel_id: u16::MAX, sequence: 1, log_time: 5, publish_time: 5 };
+    w.write_to_known_channel(&header, &common::string_cdr("last")).unwrap();
+    w.finish().unwrap();
+    path
+}
+
+#[test]
+fn a_copy_of_65535_channels_is_an_error_naming_the_limit_not_a_panic() {
+    let path = many_channels("many-channels.mcap");
+    // The file itself reads: every channel, the message on the last one.
+    let mut seen = Collect::default();
+    let options = ReplayOptions { rate: None, ..Default::default() };
+    let report = replay::replay_file(&path, &options, &mut [&mut seen]).unwrap();
+    assert_eq!(report.messages, 1);
+    assert_eq!(seen.0[0].0, "/t65535");
+    // Its copy would need a 65 535th channel id from the mcap writer, which overflows on it.
+    let out = temp_path("many-channels-copy.mcap");
+    let mut copy = McapCopySink::new(&out);
+    let e = replay::replay_file(&path, &options, &mut [&mut copy]).unwrap_err();
+    assert!(matches!(e, ReplayError::Write { .. }), "{e}");
+    let message = e.to_string();
+    assert!(message.contains("channel 65535 (/t65535)") && message.contains("65534 channels"), "{message}");
+    // Topics filtered down to what fits: copied.
+    let mut copy = McapCopySink::new(&out);
+    let fewer = TopicFilter { include: vec![], exclude: vec!["/t1*".into()] };
+    let options = ReplayOptions { topics: fewer, ..options };
+    let report = replay::replay_file(&path, &options, &mut [&mut copy]).unwrap();
+    assert_eq!(report.messages, 1);
+    assert_eq!(copy.messages, 1);
+}

@@ -73,3 +73,44 @@ pub fn machine_load() -> (f64, f64) {
         .unwrap_or(0.0);
     (load, cores)
 }
+
+/// How a child process ended, with its peak resident set.
+#[derive(Debug)]
+pub struct Measured {
+    /// Exit code, if it exited.
+    pub code: Option<i32>,
+    /// The signal that ended it, if one did (6: abort, 11: segfault).
+    pub signal: Option<i32>,
+    /// Peak resident set size (KiB), from the kernel's accounting (`wait4`'s `ru_maxrss`).
+    pub peak_rss_kib: u64,
+    /// What it wrote on stdout.
+    pub stdout: String,
+    /// What it wrote on stderr.
+    pub stderr: String,
+}
+
+/// Runs `cmd` to the end and measures it. Its output goes through files (no pipe to drain
+/// while waiting), and it is reaped with `wait4`, which reports the peak resident set of that
+/// child alone.
+pub fn run_measured(mut cmd: std::process::Command, tag: &str) -> Measured {
+    let out_path = temp_path(&format!("{tag}.stdout"));
+    let err_path = temp_path(&format!("{tag}.stderr"));
+    cmd.stdout(std::fs::File::create(&out_path).unwrap()).stderr(std::fs::File::create(&err_path).unwrap());
+    let child = cmd.spawn().unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is a valid value; wait4 fills it for our own child.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: pid is our child, not yet reaped (`Child` is dropped without waiting).
+    let reaped = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(reaped, pid, "wait4: {}", std::io::Error::last_os_error());
+    drop(child);
+    let read = |p: &std::path::Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+    Measured {
+        code: libc::WIFEXITED(status).then(|| libc::WEXITSTATUS(status)),
+        signal: libc::WIFSIGNALED(status).then(|| libc::WTERMSIG(status)),
+        peak_rss_kib: u64::try_from(usage.ru_maxrss).unwrap_or(0),
+        stdout: read(&out_path),
+        stderr: read(&err_path),
+    }
+}

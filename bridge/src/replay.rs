@@ -397,12 +397,7 @@ pub fn replay_file(
     options: &ReplayOptions,
     sinks: &mut [&mut dyn ReplaySink],
 ) -> Result<ReplayReport, ReplayError> {
-    let open = || {
-        let file =
-            File::open(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })?;
-        Ok(std::io::BufReader::with_capacity(64 * 1024, file))
-    };
-    replay_from(path, open, options, sinks)
+    replay_from(path, || read::open_buffered(path), options, sinks)
 }
 
 /// Replays the recording `bytes` (a whole file in memory, read from `path`) into `sinks`, as

@@ -179,6 +179,11 @@ fn open(path: &Path) -> Result<std::fs::File, ReplayError> {
     std::fs::File::open(path).map_err(|source| ReplayError::Open { path: path.to_path_buf(), source })
 }
 
+/// The file at `path`, opened for [`read_mcap_from`].
+pub(super) fn open_buffered(path: &Path) -> Result<BufReader<std::fs::File>, ReplayError> {
+    Ok(BufReader::with_capacity(FILE_BUFFER_BYTES, open(path)?))
+}
+
 fn check_magic(path: &Path, bytes: &[u8]) -> Result<(), ReplayError> {
     if bytes.is_empty() {
         return Err(ReplayError::Empty { path: path.to_path_buf() });
@@ -235,8 +240,7 @@ pub fn read_mcap_file(
     path: &Path,
     on_event: impl FnMut(McapEvent<'_>) -> Result<Flow, ReplayError>,
 ) -> Result<ReadReport, ReplayError> {
-    let file = open(path)?;
-    read_mcap_from(path, BufReader::with_capacity(FILE_BUFFER_BYTES, file), on_event)
+    read_mcap_from(path, open_buffered(path)?, on_event)
 }
 
 /// Walks a recording read from `source` in file order, calling `on_event` for the header, each

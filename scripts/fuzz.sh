@@ -13,9 +13,5 @@ export PROPTEST_CASES="$cases"
 echo "== fuzz: $cases cases per property (PROPTEST_CASES)"
 cargo test --release -p msgs --test fuzz_decoders
 cargo test --release -p sim_node --test fuzz_protocols --test fuzz_command_model
-if ls bridge/tests/fuzz_*.rs >/dev/null 2>&1; then
-    for t in bridge/tests/fuzz_*.rs; do
-        cargo test --release -p bridge --test "$(basename "$t" .rs)"
-    done
-fi
+cargo test --release -p bridge --features cli --test replay_proptest
 echo "== fuzz: done"

@@ -286,10 +286,36 @@ pub(crate) struct Counters {
     pub(crate) received: AtomicU64,
     pub(crate) discarded: AtomicU64,
     pub(crate) commands_refused_unauthorised: AtomicU64,
+    /// Payload bytes in the outgoing buffer ([`OUTGOING_QUEUE_BYTES`] at most).
+    pub(crate) outgoing_bytes: AtomicU64,
 }
+
+/// Most payload bytes a transport's outgoing buffer holds, whatever its depth in messages:
+/// when a slow or stalled subscriber holds up the worker, camera frames (131 kB each at 256 ×
+/// 512) would otherwise fill the 4096 slots with 537 MB. Beyond it a message is dropped and
+/// counted ([`TransportStats::dropped`]).
+pub const OUTGOING_QUEUE_BYTES: u64 = 64 << 20;
 
 #[cfg(any(feature = "dds", feature = "zenoh"))]
 impl Counters {
+    /// Reserves `bytes` of the outgoing buffer for a message, or counts it as dropped and
+    /// returns false when the buffer holds [`OUTGOING_QUEUE_BYTES`] already.
+    pub(crate) fn reserve_outgoing(&self, bytes: usize) -> bool {
+        let bytes = bytes as u64;
+        if self.outgoing_bytes.fetch_add(bytes, Ordering::AcqRel) + bytes > OUTGOING_QUEUE_BYTES {
+            self.outgoing_bytes.fetch_sub(bytes, Ordering::AcqRel);
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        true
+    }
+
+    /// Gives back what [`Counters::reserve_outgoing`] took, once the message left the buffer
+    /// (sent, refused by the network, or not queued after all).
+    pub(crate) fn release_outgoing(&self, bytes: usize) {
+        self.outgoing_bytes.fetch_sub(bytes as u64, Ordering::AcqRel);
+    }
+
     /// The counts now.
     pub(crate) fn snapshot(&self) -> TransportStats {
         TransportStats {
@@ -541,6 +567,22 @@ mod tests {
     use std::net::{IpAddr, Ipv4Addr};
 
     use super::*;
+
+    #[cfg(any(feature = "dds", feature = "zenoh"))]
+    #[test]
+    fn the_outgoing_buffer_holds_at_most_its_bytes_and_counts_what_it_drops() {
+        let c = Counters::default();
+        let frame = 131_072;
+        let fits = (OUTGOING_QUEUE_BYTES / frame as u64) as usize;
+        for _ in 0..fits {
+            assert!(c.reserve_outgoing(frame));
+        }
+        assert!(!c.reserve_outgoing(frame), "a frame beyond the budget was queued");
+        assert_eq!(c.snapshot().dropped, 1);
+        c.release_outgoing(frame);
+        assert!(c.reserve_outgoing(frame), "a released frame's room was not given back");
+        assert_eq!(c.outgoing_bytes.load(Ordering::Acquire), fits as u64 * frame as u64);
+    }
 
     #[test]
     fn dds_networks_default_to_the_loopback_and_refuse_what_rustdds_cannot_use() {

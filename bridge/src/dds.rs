@@ -530,6 +530,7 @@ impl Worker {
 
     fn publish(&mut self, m: Outgoing, counters: &Counters) {
         let Outgoing::Publish { index, payload } = m;
+        counters.release_outgoing(payload.0.len());
         let Some(w) = self.publishers.get_mut(index) else { return };
         // The first sample of each writer goes out alone (see FIRST_SAMPLE_ALONE).
         if w.written == 1 {
@@ -632,13 +633,21 @@ impl Transport for DdsTransport {
         let Some(tx) = &self.outgoing else {
             return Err(BusError::Stopped { transport: NAME, message: "shut down".into() });
         };
+        let bytes = payload.0.len();
+        if !self.counters.reserve_outgoing(bytes) {
+            return Ok(()); // the buffer's bytes are full: dropped and counted
+        }
         match tx.try_send(Outgoing::Publish { index, payload }) {
             Ok(()) => Ok(()),
             Err(TrySendError::Full(_)) => {
+                self.counters.release_outgoing(bytes);
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
                 Ok(())
             }
-            Err(TrySendError::Disconnected(_)) => Err(self.stopped()),
+            Err(TrySendError::Disconnected(_)) => {
+                self.counters.release_outgoing(bytes);
+                Err(self.stopped())
+            }
         }
     }
 

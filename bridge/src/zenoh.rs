@@ -603,6 +603,7 @@ fn run_worker(
     while let Ok(job) = jobs.recv() {
         match job {
             Job::Put { index, stamp_ns, cdr } => {
+                counters.release_outgoing(cdr.len());
                 let Some(outlet) = outlets.get_mut(index) else { continue };
                 outlet.sequence_number += 1;
                 let attachment = Attachment {
@@ -646,13 +647,18 @@ impl Transport for ZenohTransport {
         let Some(jobs) = &self.jobs else {
             return Err(BusError::Stopped { transport: NAME, message: "shut down".into() });
         };
+        if !self.counters.reserve_outgoing(cdr.len()) {
+            return Ok(()); // the buffer's bytes are full: dropped and counted
+        }
         match jobs.try_send(Job::Put { index, stamp_ns, cdr: cdr.to_vec() }) {
             Ok(()) => Ok(()),
             Err(TrySendError::Full(_)) => {
+                self.counters.release_outgoing(cdr.len());
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
                 Ok(())
             }
             Err(TrySendError::Disconnected(_)) => {
+                self.counters.release_outgoing(cdr.len());
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
                 Err(self.stopped().unwrap_or(BusError::Stopped {
                     transport: NAME,

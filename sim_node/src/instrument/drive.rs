@@ -743,11 +743,11 @@ mod tests {
     use super::*;
     use granular::{CellPreset, EngineError, SoftSphereEngine, Walls};
 
-    type TestResult = Result<(), EngineError>;
+    pub(super) type TestResult = Result<(), EngineError>;
 
     /// Set S (PHYSICS.md §2.3: L = 40 mm in a 60 mm vessel, A = 5 mm, f = 10 Hz, φ 0 / π) with
     /// 100 grains, 500 steps in so that t > 0.
-    fn set_s_engine() -> Result<SoftSphereEngine, EngineError> {
+    pub(super) fn set_s_engine() -> Result<SoftSphereEngine, EngineError> {
         let mut e = SoftSphereEngine::new(CellPreset::set_s(100).config())?;
         e.run_steps(500)?;
         Ok(e)
@@ -812,7 +812,7 @@ mod tests {
     }
 
     /// Largest |z''| of a drive over [t0, t1] (sampled every 10 µs).
-    fn peak_acceleration_mps2(d: &PistonDrive, t0: f64, t1: f64) -> f64 {
+    pub(super) fn peak_acceleration_mps2(d: &PistonDrive, t0: f64, t1: f64) -> f64 {
         let n = ((t1 - t0) / 1e-5).ceil() as u32;
         (0..=n)
             .map(|k| d.kinematics(t0 + (t1 - t0) * f64::from(k) / f64::from(n)).a_mps2.abs())
@@ -1052,27 +1052,11 @@ mod queue_tests {
     //! The queue's limits and the safe command (docs/ICD.md "Commands accepted by the twin"):
     //! the queue holds at most 16 ramps and 600 s; a stop is never refused for the queue, drops
     //! what has not started and fades what runs to rest, with z, z' and z'' continuous.
+    use super::tests::{peak_acceleration_mps2, set_s_engine, TestResult};
     use super::*;
-    use granular::{CellPreset, EngineError, SoftSphereEngine};
-
-    type TestResult = Result<(), EngineError>;
-
-    fn set_s_engine() -> Result<SoftSphereEngine, EngineError> {
-        let mut e = SoftSphereEngine::new(CellPreset::set_s(100).config())?;
-        e.run_steps(500)?;
-        Ok(e)
-    }
 
     fn cmd(id: u32, amplitude_m: f64, frequency_hz: f64, ramp_s: f64) -> DriveCommand {
         DriveCommand { id, piston: PistonSel::Both, amplitude_m, frequency_hz, phase_rad: None, ramp_s }
-    }
-
-    /// |z''| over [t0, t1], every 10 µs.
-    fn peak_acceleration_mps2(d: &PistonDrive, t0: f64, t1: f64) -> f64 {
-        let n = ((t1 - t0) / 1e-5).ceil() as u32;
-        (0..=n)
-            .map(|k| d.kinematics(t0 + (t1 - t0) * f64::from(k) / f64::from(n)).a_mps2.abs())
-            .fold(0.0, f64::max)
     }
 
     /// z, z', z'' at t are the same just before and just after (within what they change over

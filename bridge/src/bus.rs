@@ -590,8 +590,9 @@ mod tests {
         assert_eq!(parse_dds_networks(None).unwrap(), [lo]);
         assert_eq!(parse_dds_networks(Some(" ")).unwrap(), [lo]);
         assert!(parse_dds_networks(Some("all")).unwrap().is_empty());
-        let two = parse_dds_networks(Some("127.0.0.1, 10.1.2.3")).unwrap();
-        assert_eq!(two, [lo, IpAddr::V4(Ipv4Addr::new(10, 1, 2, 3))]);
+        // A list (the addresses only parsed here; tests name nothing but the loopback).
+        let two = parse_dds_networks(Some("127.0.0.1 , 127.0.0.1")).unwrap();
+        assert_eq!(two, [lo, lo]);
         for bad in ["0.0.0.0", "::1", "lo", "127.0.0.1,"] {
             let e = parse_dds_networks(Some(bad)).unwrap_err().to_string();
             assert!(e.contains(DDS_NETWORKS_ENV), "{bad}: {e}");

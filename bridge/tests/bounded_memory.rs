@@ -36,27 +36,14 @@ fn bounded_memory() {
         .add_channel("/spacegrains/camera/a/image_raw", STRING_TYPE, STRING_SCHEMA, QOS_YAML, STRING_HASH)
         .unwrap();
 
-    // The channel says std_msgs/msg/String but only the bytes matter here (CDR header, then)
-    // incompressible payloads (the worst case for zstd's buffers), cut at pseudo-random offsets
-    // from an 8 MiB pool of xorshift bytes, so that no chunk repeats itself.
-    const POOL_BYTES: usize = 8 * 1024 * 1024;
-    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    let pool: Vec<u8> = (0..POOL_BYTES / 8).flat_map(|_| next().to_le_bytes()).collect();
-    let mut payload = vec![0x00, 0x01, 0x00, 0x00];
+    // The channel says std_msgs/msg/String but only the bytes matter here: incompressible
+    // payloads, the worst case for zstd's buffers.
+    let mut payloads = IncompressiblePayloads::new(MESSAGE_BYTES);
     let count = TOTAL_BYTES / MESSAGE_BYTES;
     for i in 0..count {
-        let at = next() as usize % (POOL_BYTES - MESSAGE_BYTES);
-        payload.truncate(4);
-        payload.extend_from_slice(&pool[at..at + MESSAGE_BYTES - 4]);
-        rec.write(ch, i as u64 * 1_000_000, i as u64 * 1_000_000, &payload).unwrap();
+        rec.write(ch, i as u64 * 1_000_000, i as u64 * 1_000_000, payloads.next_payload()).unwrap();
     }
-    drop(pool);
+    drop(payloads);
     let summary = rec.finish().unwrap();
     let after_kib = vm_hwm_kib().unwrap();
     let growth_kib = after_kib.saturating_sub(before_kib);

@@ -28,21 +28,9 @@ fn make_big(name: &str, total_bytes: usize) -> std::path::PathBuf {
     let ch = rec
         .add_channel("/spacegrains/camera/a/image_raw", STRING_TYPE, STRING_SCHEMA, QOS_YAML, STRING_HASH)
         .unwrap();
-    const POOL_BYTES: usize = 8 * 1024 * 1024;
-    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    let pool: Vec<u8> = (0..POOL_BYTES / 8).flat_map(|_| next().to_le_bytes()).collect();
-    let mut payload = vec![0x00, 0x01, 0x00, 0x00];
+    let mut payloads = IncompressiblePayloads::new(MESSAGE_BYTES);
     for i in 0..total_bytes / MESSAGE_BYTES {
-        let at = next() as usize % (POOL_BYTES - MESSAGE_BYTES);
-        payload.truncate(4);
-        payload.extend_from_slice(&pool[at..at + MESSAGE_BYTES - 4]);
-        rec.write(ch, i as u64 * 1_000_000, i as u64 * 1_000_000, &payload).unwrap();
+        rec.write(ch, i as u64 * 1_000_000, i as u64 * 1_000_000, payloads.next_payload()).unwrap();
     }
     rec.finish().unwrap();
     path

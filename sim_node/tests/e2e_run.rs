@@ -955,7 +955,7 @@ fn full_disk_stops_the_run_with_exit_3_and_a_readable_recording() {
     std::fs::create_dir_all(&disk).unwrap();
     let protocol = test_protocol("e2e-long-cameras.toml");
     let copy = tmp.path().join("copy.mcap");
-    // A private mount namespace with a 400 MiB tmpfs, room for the run's estimate (271 MB, so
+    // A private mount namespace with a 400 MiB tmpfs, room for the run's estimate (278 MB, so
     // `run` starts; with 2 MiB it refuses before writing), filled up by another writer once
     // the recording has started. The file is copied out before the namespace (and its tmpfs)
     // goes away; the script exits with sim_node's code.

@@ -54,6 +54,45 @@ pub fn decode_string_cdr(cdr: &[u8]) -> Option<String> {
     String::from_utf8(text.to_vec()).ok()
 }
 
+/// CDR payloads (header, then incompressible bytes: the worst case for zstd's buffers) of
+/// `message_bytes` each, cut at pseudo-random offsets from an 8 MiB pool of xorshift bytes so
+/// that no chunk repeats itself. The pool is allocated by [`IncompressiblePayloads::new`].
+pub struct IncompressiblePayloads {
+    pool: Vec<u8>,
+    state: u64,
+    payload: Vec<u8>,
+    message_bytes: usize,
+}
+
+impl IncompressiblePayloads {
+    /// Bytes in the pool.
+    pub const POOL_BYTES: usize = 8 * 1024 * 1024;
+
+    /// The pool, and payloads of `message_bytes` (header included, less than the pool).
+    pub fn new(message_bytes: usize) -> Self {
+        let mut me =
+            Self { pool: Vec::new(), state: 0x9e37_79b9_7f4a_7c15, payload: Vec::new(), message_bytes };
+        me.pool = (0..Self::POOL_BYTES / 8).flat_map(|_| me.xorshift().to_le_bytes()).collect();
+        me
+    }
+
+    fn xorshift(&mut self) -> u64 {
+        self.state ^= self.state << 13;
+        self.state ^= self.state >> 7;
+        self.state ^= self.state << 17;
+        self.state
+    }
+
+    /// The next payload.
+    pub fn next_payload(&mut self) -> &[u8] {
+        let at = self.xorshift() as usize % (Self::POOL_BYTES - self.message_bytes);
+        self.payload.clear();
+        self.payload.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+        self.payload.extend_from_slice(&self.pool[at..at + self.message_bytes - 4]);
+        &self.payload
+    }
+}
+
 /// A fresh path under cargo's per-target temporary directory.
 pub fn temp_path(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bridge-tests");

@@ -182,10 +182,14 @@ impl Fade {
         t_s >= self.t0_s && t_s < self.end_s()
     }
 
+    /// How far the fade is at `t_s`, v in [0, 1].
+    fn progress(&self, t_s: f64) -> f64 {
+        ((t_s - self.t0_s) / self.ramp_s).clamp(0.0, 1.0)
+    }
+
     /// The fade factor g = 1 − s(v) and its first two time derivatives.
     fn factor(&self, t_s: f64) -> (f64, f64, f64) {
-        let u = ((t_s - self.t0_s) / self.ramp_s).clamp(0.0, 1.0);
-        let (s, ds, dds, _) = smootherstep(u);
+        let (s, ds, dds, _) = smootherstep(self.progress(t_s));
         (1.0 - s, -ds / self.ramp_s, -dds / (self.ramp_s * self.ramp_s))
     }
 }
@@ -234,7 +238,7 @@ impl PistonDrive {
     /// Progress in [0, 1] of the ramp active at `t_s` (1 when idle).
     pub fn ramp_progress(&self, t_s: f64) -> f64 {
         match self.fade {
-            Some(f) if f.covers(t_s) => ((t_s - f.t0_s) / f.ramp_s).clamp(0.0, 1.0),
+            Some(f) if f.covers(t_s) => f.progress(t_s),
             _ => self.segment(t_s).progress(t_s),
         }
     }
@@ -379,16 +383,11 @@ impl PistonDrive {
     /// During a stop's fade z'' = g w'' + 2 g' w' + g'' w with |g| ≤ 1, |g'| ≤ 15/(8T),
     /// |g''| ≤ 10/(√3 T²), |w| ≤ A_max and |w'| ≤ |A'| + A Θ'.
     pub fn acceleration_bound_mps2(&self) -> f64 {
-        let running = self
-            .segments
-            .iter()
-            .map(|s| ramp_acceleration_bound_mps2(s.from, s.to, s.ramp_s))
-            .fold(0.0, f64::max);
+        let running = self.segments.iter().map(|s| ramp_bounds(s.from, s.to, s.ramp_s).1).fold(0.0, f64::max);
         let Some(f) = self.fade else {
             return running;
         };
-        let speed =
-            self.segments.iter().map(|s| ramp_speed_bound_mps(s.from, s.to, s.ramp_s)).fold(0.0, f64::max);
+        let speed = self.segments.iter().map(|s| ramp_bounds(s.from, s.to, s.ramp_s).0).fold(0.0, f64::max);
         let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
         running + 2.0 * s1 / f.ramp_s * speed + s2 / (f.ramp_s * f.ramp_s) * self.max_excursion_m()
     }
@@ -415,10 +414,11 @@ impl PistonDrive {
     }
 }
 
-/// An upper bound of |z''| (m/s²) while a drive ramps from `from` to `to` over `ramp_s` and
-/// after (see [`PistonDrive::acceleration_bound_mps2`]). A zero-length ramp that changes the
-/// setting steps the piston: its bound is infinite.
-fn ramp_acceleration_bound_mps2(from: DriveSetting, to: DriveSetting, ramp_s: f64) -> f64 {
+/// Upper bounds of |z'| (m/s) and |z''| (m/s²) while a drive ramps from `from` to `to` over
+/// `ramp_s` and after (see [`PistonDrive::acceleration_bound_mps2`]): |z'| ≤ |A'| + A Θ' and
+/// |z''| ≤ |A''| + 2|A'||Θ'| + A(|Θ''| + Θ'²). A zero-length ramp that changes the setting
+/// steps the piston: its bounds are infinite.
+fn ramp_bounds(from: DriveSetting, to: DriveSetting, ramp_s: f64) -> (f64, f64) {
     let two_pi = 2.0 * std::f64::consts::PI;
     let (s1, s2) = (15.0 / 8.0, 10.0 / 3f64.sqrt());
     let a_max = from.amplitude_m.abs().max(to.amplitude_m.abs());
@@ -433,23 +433,9 @@ fn ramp_acceleration_bound_mps2(from: DriveSetting, to: DriveSetting, ramp_s: f6
         th1 += s1 * dp / ramp_s;
         th2 = two_pi * s1 * df / ramp_s + s2 * dp / (ramp_s * ramp_s);
     } else if from != to {
-        return f64::INFINITY;
+        return (f64::INFINITY, f64::INFINITY);
     }
-    a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1)
-}
-
-/// An upper bound of |z'| (m/s) while a drive ramps from `from` to `to` over `ramp_s` and
-/// after: |z'| ≤ |A'| + A Θ' (see [`ramp_acceleration_bound_mps2`]).
-fn ramp_speed_bound_mps(from: DriveSetting, to: DriveSetting, ramp_s: f64) -> f64 {
-    let s1 = 15.0 / 8.0;
-    let a_max = from.amplitude_m.abs().max(to.amplitude_m.abs());
-    let mut theta1 = 2.0 * std::f64::consts::PI * from.frequency_hz.abs().max(to.frequency_hz.abs());
-    let mut a1 = 0.0;
-    if ramp_s > 0.0 {
-        a1 = s1 * (to.amplitude_m - from.amplitude_m).abs() / ramp_s;
-        theta1 += s1 * (to.phase_rad - from.phase_rad).abs() / ramp_s;
-    }
-    a1 + a_max * theta1
+    (a1 + a_max * th1, a2 + 2.0 * a1 * th1 + a_max * (th2 + th1 * th1))
 }
 
 /// Where every wall is at one instant, and how fast it moves.

@@ -221,8 +221,9 @@ pub struct Accepted {
     pub ramp_s: f64,
     /// When the ramp starts (s): now, or when the queued ramps of the moved pistons end.
     pub start_s: f64,
-    /// A stop ([`is_stop`]): it clears the queue and fades the motion to rest from now.
-    pub stop: bool,
+    /// A stop ([`is_stop`]) of drives that ramp: it clears the queue and fades the motion to
+    /// rest from now ([`PistonDrive::stop`]) instead of queueing behind it.
+    pub fade: bool,
 }
 
 /// Whether a command is the drive's safe command, a stop: both pistons to amplitude 0. A
@@ -359,38 +360,35 @@ pub fn validate(
             .into_iter()
             .filter_map(|(m, name, d, to)| m.then_some((name, d, to)))
             .collect();
-    // A stop fades what runs or is queued, unless the drives already head for its setting
-    // with nothing queued behind (then it changes nothing, as any command repeated).
-    let stop = is_stop(cmd)
+    // The safe command is never refused for the queue. It fades what runs or is queued, unless
+    // the drives already head for its setting with nothing queued behind (then it changes
+    // nothing, as any command repeated).
+    let safe = is_stop(cmd);
+    let fade = safe
         && moved
             .iter()
             .any(|(_, d, to)| d.is_ramping(t_s) && !(d.pending_ramps(t_s) == 1 && d.target() == *to));
+    if !safe {
+        check_queue(&moved, t_s)?;
+    }
     check_common_frequency(cmd, envelope, &[("bottom", tb), ("top", tt)])?;
-    let (start_s, ramp_s) = if stop {
-        (t_s, resolve_stop_ramp(cmd.ramp_s, &moved, t_s, envelope)?)
-    } else {
-        if !is_stop(cmd) {
-            check_queue(&moved, t_s)?;
-        }
-        let start_s = moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max);
-        let ramp_s = resolve_ramp(cmd.ramp_s, &moved, t_s, start_s, envelope, is_stop(cmd))?;
-        if !is_stop(cmd) && start_s + ramp_s - t_s > MAX_QUEUED_S {
-            return refuse(
-                F::Queue,
-                format!(
-                    "ramp_s = {}: queued behind ramps that end at t = {start_s:.3} s, it would end {:.1} s \
-                     from now, beyond the drive's queue of {MAX_QUEUED_S} s: wait, or stop the drive",
-                    num(cmd.ramp_s),
-                    start_s + ramp_s - t_s
-                ),
-            );
-        }
-        (start_s, ramp_s)
-    };
+    let start_s = if fade { t_s } else { moved.iter().map(|(_, d, _)| d.settled_at_s()).fold(t_s, f64::max) };
+    let ramp_s = resolve_ramp(cmd.ramp_s, &moved, t_s, start_s, envelope, safe, fade)?;
+    if !safe && start_s + ramp_s - t_s > MAX_QUEUED_S {
+        return refuse(
+            F::Queue,
+            format!(
+                "ramp_s = {}: queued behind ramps that end at t = {start_s:.3} s, it would end {:.1} s \
+                 from now, beyond the drive's queue of {MAX_QUEUED_S} s: wait, or stop the drive",
+                num(cmd.ramp_s),
+                start_s + ramp_s - t_s
+            ),
+        );
+    }
     if limits.motion == CellMotion::OpposedPistons {
         check_geometry(cmd, limits, bottom, top, tb, tt)?;
     }
-    Ok(Accepted { bottom: moves_b.then_some(tb), top: moves_t.then_some(tt), ramp_s, start_s, stop })
+    Ok(Accepted { bottom: moves_b.then_some(tb), top: moves_t.then_some(tt), ramp_s, start_s, fade })
 }
 
 /// At most [`MAX_PENDING_RAMPS`] ramps may be running or queued on a piston a command moves.
@@ -407,49 +405,6 @@ fn check_queue(moved: &[(&str, &PistonDrive, DriveSetting)], t_s: f64) -> Result
         );
     }
     Ok(())
-}
-
-/// The ramp of a stop that fades running or queued motion out ([`PistonDrive::stop`]): the
-/// explicit one, or for 0 the shortest whole number of milliseconds, whose peak |z''| stays
-/// within the envelope (the share [`RAMP_0_ACCELERATION_SHARE`] first, then the envelope
-/// plus [`STOP_ACCELERATION_MARGIN`]).
-fn resolve_stop_ramp(
-    ramp_s: f64,
-    moved: &[(&str, &PistonDrive, DriveSetting)],
-    t_s: f64,
-    envelope: &MotorEnvelope,
-) -> Result<f64, Refusal> {
-    let peak = |ramp: f64| {
-        moved.iter().map(|(_, d, to)| stop_peak_acceleration_mps2(d, t_s, *to, ramp)).fold(0.0_f64, f64::max)
-    };
-    let limit = (1.0 + STOP_ACCELERATION_MARGIN) * envelope.max_acceleration_mps2;
-    if ramp_s > 0.0 {
-        let p = peak(ramp_s);
-        if p > limit {
-            return refuse(
-                CommandField::Ramp,
-                format!(
-                    "ramp_s = {ramp_s}: stopping the pistons this fast needs {p:.1} m/s², beyond the motor \
-                     envelope ({} m/s²): ramp more slowly, or give 0 for the shortest stop",
-                    envelope.max_acceleration_mps2
-                ),
-            );
-        }
-        return Ok(ramp_s);
-    }
-    let max_ms = (envelope.max_ramp_s / MIN_RAMP_S).floor() as u64;
-    for share in [RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2, limit] {
-        if let Some(ms) = shortest_ms(max_ms, |ms| peak(ms as f64 * MIN_RAMP_S) <= share) {
-            return Ok(ms as f64 * MIN_RAMP_S);
-        }
-    }
-    refuse(
-        CommandField::Ramp,
-        format!(
-            "ramp_s = 0: no stop up to {} s keeps the pistons within the motor envelope ({} m/s²)",
-            envelope.max_ramp_s, envelope.max_acceleration_mps2
-        ),
-    )
 }
 
 /// The smallest whole number of milliseconds in 1 ..= `max_ms` for which `fits` holds, assuming
@@ -499,23 +454,24 @@ fn check_common_frequency(
 }
 
 /// The ramp a command gets (see [`validate`]): the explicit one if the moved pistons stay in
-/// the envelope over it, for 0 the shortest that does.
+/// the envelope over it, for 0 the shortest that does. A stop (`safe`) may take the envelope's
+/// margin ([`STOP_ACCELERATION_MARGIN`]); with `fade` it fades what runs ([`PistonDrive::stop`]).
 fn resolve_ramp(
     ramp_s: f64,
     moved: &[(&str, &PistonDrive, DriveSetting)],
     t_s: f64,
     start_s: f64,
     envelope: &MotorEnvelope,
-    stop: bool,
+    safe: bool,
+    fade: bool,
 ) -> Result<f64, Refusal> {
     let worst = |ramp: f64| {
         moved
             .iter()
-            .map(|(name, d, to)| (*name, ramp_peak_acceleration_mps2(d, t_s, start_s, *to, ramp)))
+            .map(|(name, d, to)| (*name, ramp_peak_acceleration_mps2(d, t_s, start_s, *to, ramp, fade)))
             .fold(("", 0.0_f64), |w, p| if p.1 > w.1 { p } else { w })
     };
-    // A stop may take the envelope's margin (see [`STOP_ACCELERATION_MARGIN`]).
-    let margin = if stop { 1.0 + STOP_ACCELERATION_MARGIN } else { 1.0 };
+    let margin = if safe { 1.0 + STOP_ACCELERATION_MARGIN } else { 1.0 };
     if ramp_s > 0.0 {
         let (name, peak) = worst(ramp_s);
         if peak > margin * envelope.max_acceleration_mps2 {
@@ -530,12 +486,12 @@ fn resolve_ramp(
         }
         return Ok(ramp_s);
     }
-    if moved.iter().all(|(_, d, to)| d.target() == *to) {
+    if !fade && moved.iter().all(|(_, d, to)| d.target() == *to) {
         return Ok(0.0);
     }
     let max_ms = (envelope.max_ramp_s / MIN_RAMP_S).floor() as u64;
     let mut limits = vec![RAMP_0_ACCELERATION_SHARE * envelope.max_acceleration_mps2];
-    if stop {
+    if safe {
         limits.push(margin * envelope.max_acceleration_mps2);
     }
     for limit in limits {
@@ -602,43 +558,40 @@ fn check_geometry(
 }
 
 /// Largest |z''| of `drive` over the ramp to `to` of a command at `t_s` that starts at
-/// `start_s` (sampled at 2049 points of the ramp; the steady part after it is checked
-/// separately).
+/// `start_s`, or with `fade` of a stop's fade from `t_s` (sampled at 2049 points of the ramp;
+/// the steady part after it is checked separately).
 fn ramp_peak_acceleration_mps2(
     drive: &PistonDrive,
     t_s: f64,
     start_s: f64,
     to: DriveSetting,
     ramp_s: f64,
+    fade: bool,
 ) -> f64 {
     debug_assert!(ramp_s > 0.0, "a ramp of {ramp_s} s is not sampled");
     let mut d = drive.clone();
-    let start = d.retarget_after(t_s, start_s, to, ramp_s);
+    let start = retarget(&mut d, t_s, start_s, to, ramp_s, fade);
     const SAMPLES: u32 = 2048;
     (0..=SAMPLES)
         .map(|k| d.kinematics(start + ramp_s * f64::from(k) / f64::from(SAMPLES)).a_mps2.abs())
         .fold(0.0, f64::max)
 }
 
-/// Largest |z''| of `drive` over a stop at `t_s` to rest at `to` over `ramp_s` (sampled at
-/// 2049 points, as [`ramp_peak_acceleration_mps2`]).
-fn stop_peak_acceleration_mps2(drive: &PistonDrive, t_s: f64, to: DriveSetting, ramp_s: f64) -> f64 {
-    let mut d = drive.clone();
-    let start = d.stop(t_s, to, ramp_s);
-    const SAMPLES: u32 = 2048;
-    (0..=SAMPLES)
-        .map(|k| d.kinematics(start + ramp_s * f64::from(k) / f64::from(SAMPLES)).a_mps2.abs())
-        .fold(0.0, f64::max)
+/// One piston's part of a command at `t_s`: behind its queue from `start_s`, or with `fade` a
+/// stop's fade from `t_s`. Returns when its ramp starts.
+fn retarget(d: &mut PistonDrive, t_s: f64, start_s: f64, to: DriveSetting, ramp_s: f64, fade: bool) -> f64 {
+    if fade {
+        d.stop(t_s, to, ramp_s)
+    } else {
+        d.retarget_after(t_s, start_s, to, ramp_s)
+    }
 }
 
 /// Applies an accepted command to the drives it moves, at `t_s` (the time it was validated).
 pub fn execute(a: &Accepted, t_s: f64, bottom: &mut PistonDrive, top: &mut PistonDrive) {
     for (to, d) in [(a.bottom, bottom), (a.top, top)] {
-        let Some(to) = to else { continue };
-        if a.stop {
-            d.stop(t_s, to, a.ramp_s);
-        } else {
-            d.retarget_after(t_s, a.start_s, to, a.ramp_s);
+        if let Some(to) = to {
+            retarget(d, t_s, a.start_s, to, a.ramp_s, a.fade);
         }
     }
 }

@@ -7,8 +7,8 @@
 //! The estimates are deliberately simple and stated:
 //! - memory: the engine's ([`granular::memory_estimate_bytes`]), plus the cameras' frames and
 //!   a fixed allowance for the instrument, the recorder and the bus ([`BASE_MEMORY_BYTES`]);
-//! - disk: every recorded stream at its rate, uncompressed (the twin's files come out at 0.5
-//!   to 0.8 of it: 207 MB for the ISS clustering protocol, estimated at 370 MB);
+//! - disk: every recorded stream at its rate, uncompressed, an upper estimate (the ISS
+//!   clustering protocol's file is 207 MB, estimated at 408 MB);
 //! - wall time: the soft-sphere engine at [`DEM_PARTICLE_STEPS_PER_S`], the event-driven one at
 //!   real time for 4000 grains in a gas (it is slower in clusters), and the cameras at
 //!   [`CAMERA_S_PER_MEGAPIXEL`]. It is a floor rather than a promise.
@@ -16,7 +16,7 @@
 use granular::{memory_estimate_bytes, ContactTable, EngineKind};
 
 use super::plan::RunPlan;
-use crate::protocol::RecordingOptions;
+use crate::instrument::InstrumentConfig;
 
 /// What the instrument, the recorder (a 1 MiB chunk, the zstd context), the bus queues and
 /// the checks hold besides the engine and the camera frames.
@@ -94,18 +94,17 @@ fn disk_free_bytes(out: &std::path::Path) -> Option<u64> {
 impl Estimate {
     /// The estimate of `plan`'s run.
     pub fn of(plan: &RunPlan) -> Self {
-        let rec = plan.protocol.recording();
         let n = plan.config.grain_count() as f64;
         let duration_s = plan.duration_s;
-        let camera_px = if rec.cameras {
-            2.0 * f64::from(rec.camera_width_px) * f64::from(rec.camera_height_px)
-        } else {
-            0.0
-        };
+        // Both cameras' pixels per frame, and frames per second of each.
+        let (camera_px, camera_fps) =
+            plan.instrument.cameras.as_ref().map_or((0.0, 0.0), |c| {
+                (2.0 * f64::from(c.width_px) * f64::from(c.height_px), c.frame_rate_hz)
+            });
         let memory_bytes = memory_estimate_bytes(plan.engine, &plan.config)
             .saturating_add(BASE_MEMORY_BYTES)
             .saturating_add((8.0 * camera_px) as u64);
-        let disk_bytes = recorded_bytes_per_s(rec, n) * duration_s;
+        let disk_bytes = recorded_bytes_per_s(&plan.instrument, n) * duration_s;
         let engine_s = match plan.engine {
             EngineKind::Dem => {
                 let dt_s = ContactTable::from_config(&plan.config).min_contact_time_s()
@@ -114,7 +113,6 @@ impl Estimate {
             }
             EngineKind::Event => duration_s * n / EVENT_REALTIME_GRAINS,
         };
-        let camera_fps = if rec.cameras { rec.camera_fps } else { 0.0 };
         let camera_s = duration_s * camera_fps * camera_px * 1e-6 * CAMERA_S_PER_MEGAPIXEL;
         Estimate { memory_bytes, disk_bytes, wall_s: engine_s + camera_s }
     }
@@ -154,7 +152,7 @@ impl Estimate {
         None
     }
 
-    /// One line for the console: "≈ 1.2 GiB memory, ≤ 370 MB recording, ≥ 14 s wall".
+    /// One line for the console: "about 275 MB of memory, up to 408 MB of recording, at least 14 s of wall time".
     pub fn summary(&self) -> String {
         format!(
             "about {} of memory, up to {} of recording, at least {} of wall time",
@@ -165,26 +163,30 @@ impl Estimate {
     }
 }
 
-/// Bytes per simulated second of every stream `rec` records, uncompressed.
-fn recorded_bytes_per_s(rec: &RecordingOptions, grains: f64) -> f64 {
-    let on = |enabled: bool, rate_hz: f64| if enabled { rate_hz } else { 0.0 };
-    let camera_px = 2.0 * f64::from(rec.camera_width_px) * f64::from(rec.camera_height_px);
-    let walls = rec.force_sensor_walls.len() as f64;
-    // Sensor batches: 8 B a sample (accelerometers on two pistons, force sensors on each wall).
-    let samples = 8.0
-        * (2.0 * on(rec.accelerometers, rec.accelerometer_rate_hz)
-            + walls * on(rec.force_sensors, rec.force_sensor_rate_hz));
-    let cameras = on(rec.cameras, rec.camera_fps) * (camera_px + 2.0 * SMALL_MESSAGE_BYTES);
+/// Bytes per simulated second of every stream the instrument records, uncompressed (a stream
+/// that is off has rate 0).
+fn recorded_bytes_per_s(icfg: &InstrumentConfig, grains: f64) -> f64 {
+    let (acc, force, r) = (&icfg.accelerometer, &icfg.force, &icfg.rates);
+    let walls = force.walls.len() as f64;
+    let on = |sampled_hz: f64, message_hz: f64| if sampled_hz > 0.0 { message_hz } else { 0.0 };
+    // Sensor batches: 8 B a sample (accelerometers on two pistons, force sensors on each wall),
+    // plus their Imu / wrench messages and batch headers.
+    let samples = 8.0 * (2.0 * acc.sample_rate_hz + walls * force.sample_rate_hz);
+    let sensor_messages = 2.0 * on(acc.sample_rate_hz, acc.imu_rate_hz + acc.batch_rate_hz)
+        + walls * on(force.sample_rate_hz, force.mean_rate_hz + force.batch_rate_hz);
+    let cameras = icfg.cameras.as_ref().map_or(0.0, |c| {
+        2.0 * c.frame_rate_hz * (f64::from(c.width_px) * f64::from(c.height_px) + 2.0 * SMALL_MESSAGE_BYTES)
+    });
     // cell/grains: x, y, z, R, v_z as f32.
-    let grains = on(rec.grains, rec.grains_rate_hz) * (20.0 * grains + SMALL_MESSAGE_BYTES);
-    // Drive, pistons, science, clock and diagnostics: small messages at their rates (the
-    // per-step streams are batched at 1 kHz at most).
-    let small = SMALL_MESSAGE_BYTES
-        * (on(rec.drive_state, rec.drive_state_rate_hz)
-            + 4.0 * on(rec.drive_state, rec.drive_state_rate_hz)
-            + on(rec.science, rec.science_rate_hz)
-            + 2.0 * 1000.0);
-    samples + cameras + grains + small
+    let grains = r.grains_hz * (20.0 * grains + SMALL_MESSAGE_BYTES);
+    // Clock, two pistons' states, gravity, drive state, science and diagnostics.
+    let small = r.clock_hz
+        + 2.0 * r.piston_state_hz
+        + r.gravity_hz
+        + r.drive_state_hz
+        + r.science_hz
+        + r.diagnostics_hz;
+    samples + SMALL_MESSAGE_BYTES * (sensor_messages + small) + cameras + grains
 }
 
 /// "1.2 GiB", "370 MB", "2.0 kB": bytes for a person.

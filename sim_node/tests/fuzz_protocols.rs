@@ -1,6 +1,6 @@
 //! Property tests of the protocol parser (issue 20: fuzzing for every parser): every shipped
 //! protocol with random damage (bytes changed, lines dropped or repeated, text cut) is either a
-//! protocol or refused with a located, short message, never a panic. `PROPTEST_CASES` sets the
+//! protocol or refused with a located message that echoes no long word, never a panic. `PROPTEST_CASES` sets the
 //! number of cases (default 256; `scripts/fuzz.sh` runs many more).
 
 use proptest::prelude::*;
@@ -82,7 +82,9 @@ proptest! {
         if let Err(e) = Protocol::from_toml_str(&damaged, name) {
             let message = e.to_string();
             prop_assert!(message.starts_with(name.as_str()), "no location: {}", message);
-            prop_assert!(message.chars().count() < 2 * MAX_SHOWN_CHARS + name.len() + 200, "{} chars: {}", message.len(), message);
+            let longest = message.split(' ').map(|w| w.chars().count()).max().unwrap_or(0);
+            prop_assert!(longest < MAX_SHOWN_CHARS + name.len() + 40, "a {}-char word: {:.400}", longest, message);
+            prop_assert!(message.len() < 4000, "{} bytes: {:.400}", message.len(), message);
         }
     }
 }

@@ -68,18 +68,26 @@ pub enum ProtocolError {
     },
 }
 
-/// Longest field path or message an error shows (chars): a protocol's key may be as long as
-/// the file, and an error that echoes 200 kB helps nobody.
+/// Longest word (a key, a value: anything between spaces) an error shows, in characters: a
+/// protocol's key may be as long as the file, and an error that echoes 200 kB helps nobody.
+/// The error's own words are never cut.
 pub const MAX_SHOWN_CHARS: usize = 160;
 
-/// `text`, cut to [`MAX_SHOWN_CHARS`] characters with what was left out counted.
+/// `text` with every word longer than [`MAX_SHOWN_CHARS`] characters cut, saying how much was
+/// left out.
 pub fn short(text: &str) -> std::borrow::Cow<'_, str> {
-    match text.char_indices().nth(MAX_SHOWN_CHARS) {
-        None => std::borrow::Cow::Borrowed(text),
-        Some((cut, _)) => {
-            std::borrow::Cow::Owned(format!("{}… ({} more bytes)", &text[..cut], text.len() - cut))
-        }
+    let long = |w: &str| w.chars().nth(MAX_SHOWN_CHARS).is_some();
+    if !text.split(' ').any(long) {
+        return std::borrow::Cow::Borrowed(text);
     }
+    let words: Vec<String> = text
+        .split(' ')
+        .map(|w| match w.char_indices().nth(MAX_SHOWN_CHARS) {
+            Some((cut, _)) if long(w) => format!("{}… ({} more bytes)", &w[..cut], w.len() - cut),
+            _ => w.to_string(),
+        })
+        .collect();
+    std::borrow::Cow::Owned(words.join(" "))
 }
 
 impl ProtocolError {

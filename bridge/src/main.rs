@@ -77,8 +77,9 @@ struct ReplayArgs {
     /// Topics to leave out (repeatable), same patterns.
     #[arg(long = "exclude", value_name = "PATTERN")]
     exclude: Vec<String>,
-    /// Loop until interrupted (Ctrl-C).
-    #[arg(long = "loop")]
+    /// Loop until interrupted (Ctrl-C): onto the bus or a Rerun viewer. Not with --to-mcap or
+    /// --rerun-save, which would write a file without end (it would fill the disk).
+    #[arg(long = "loop", conflicts_with_all = ["to_mcap", "rerun_save"])]
     looping: bool,
     /// Namespace of the catalogue topics (for the bus and Rerun).
     #[arg(long, default_value = msgs::catalogue::DEFAULT_NAMESPACE)]

@@ -37,6 +37,7 @@ fn bad_replay_arguments_are_named() {
         (vec![rec, "--to-mcap", out_s, "--rate", "0"], "rate"),
         (vec![rec, "--to-mcap", out_s, "--rate", "1", "--fast"], "--fast"),
         (vec![rec], "nothing to replay into"),
+        (vec![rec, "--to-mcap", out_s, "--loop"], "--loop"),
         (vec!["/nonexistent/run.mcap", "--to-mcap", out_s], "/nonexistent/run.mcap"),
     ] {
         let stderr = refused(&args);

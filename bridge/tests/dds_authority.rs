@@ -6,7 +6,8 @@
 //!   (`commands_refused_unauthorised`) and the transport hands nothing of them over;
 //! - on the loopback (the default [`BusConfig::dds_networks`]), the participant joins the SPDP
 //!   multicast group on `lo` (the test namespace has only a loopback, by the project's network
-//!   rule, so no second interface is tried).
+//!   rule, so no second interface is tried), and binds its sockets to the loopback and the
+//!   SPDP group only, never `0.0.0.0` (the patched RustDDS in vendor/rustdds).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::net::{IpAddr, Ipv4Addr};
@@ -188,6 +189,19 @@ fn interfaces_in_spdp_group() -> Vec<String> {
     out
 }
 
+/// The local address of every UDP socket of this network namespace (`/proc/net/udp`: the
+/// address as little-endian hex, then the port).
+fn udp_bind_addresses() -> Vec<Ipv4Addr> {
+    let text = std::fs::read_to_string("/proc/net/udp").unwrap();
+    let mut out = Vec::new();
+    for line in text.lines().skip(1) {
+        let local = line.split_whitespace().nth(1).unwrap();
+        let hex = local.split(':').next().unwrap();
+        out.push(Ipv4Addr::from(u32::from_str_radix(hex, 16).unwrap().to_le_bytes()));
+    }
+    out
+}
+
 #[test]
 fn on_the_loopback_the_participant_joins_multicast_on_lo() {
     netns::run("on_the_loopback_the_participant_joins_multicast_on_lo", || {}, loopback_body);
@@ -203,5 +217,14 @@ fn loopback_body() {
     let mut transport = DdsTransport::open(&cfg, &Catalogue::default()).unwrap();
     let joined = interfaces_in_spdp_group();
     assert_eq!(joined, ["lo"], "the loopback-only participant joined 239.255.0.1 on {joined:?}");
+    let bound = udp_bind_addresses();
+    println!("UDP sockets of the loopback participant: {bound:?}");
+    assert!(bound.len() >= 5, "the participant's sockets: {bound:?}");
+    let allowed = [Ipv4Addr::LOCALHOST, Ipv4Addr::new(239, 255, 0, 1)];
+    let stray: Vec<_> = bound.iter().filter(|a| !allowed.contains(a)).collect();
+    assert!(
+        stray.is_empty(),
+        "sockets bound outside the loopback and the SPDP group: {stray:?} of {bound:?}"
+    );
     transport.shutdown(Duration::from_secs(2)).unwrap();
 }

@@ -22,6 +22,7 @@ Prints one JSON summary line; exit code 0 when every check held, 1 otherwise.
 """
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -229,6 +230,25 @@ def run_flood(args, cmd_w, ack_r, target_m, acks, ack_times, pump):
                          write_errors=write_errors[0], decode_s=round(decode_s, 3))
 
 
+def run_stall(args):
+    """Reliable readers of both cameras: report when each has a frame, then idle."""
+    ns = args.namespace.rstrip("/")
+    dp = DomainParticipant(args.domain)
+    readers = {cam: DataReader(dp, Topic(dp, f"rt{ns}/camera/{cam}/image_raw", Image), qos=qos(depth=50))
+               for cam in ("a", "b")}
+    frames = {cam: 0 for cam in readers}
+    deadline = time.monotonic() + args.timeout_s
+    while time.monotonic() < deadline and not all(frames.values()):
+        for cam, reader in readers.items():
+            frames[cam] += sum(1 for s in reader.take(N=100) if not isinstance(s, InvalidSample))
+        time.sleep(0.01)
+    print(json.dumps({"ready": all(frames.values()), "frames": frames}), flush=True)
+    if not all(frames.values()):
+        return 1
+    while True:
+        time.sleep(1.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--namespace", default="/spacegrains")
@@ -241,7 +261,13 @@ def main():
                     help="amplitude of the valid commands (use the protocol's own to change nothing)")
     ap.add_argument("--latency-commands", type=int, default=0,
                     help="send N valid commands one at a time and report command-to-ack latency")
+    ap.add_argument("--stall", action="store_true",
+                    help="subscribe (reliable) to both cameras' image_raw, print one JSON line once "
+                         "a frame of each arrived, then stay idle: the test then stops this process "
+                         "(SIGSTOP), a reliable reader that never acknowledges again")
     args = ap.parse_args()
+    if args.stall:
+        return run_stall(args)
     ns = args.namespace.rstrip("/")
     checks = Checks()
     deadline = time.monotonic() + args.timeout_s

@@ -184,3 +184,84 @@ fn bridge_record_hears_what_the_twin_records() {
     eprintln!("bridge record: {} of {total} messages heard, {missing} missing", total - missing);
     assert!(missing * 100 <= total, "{missing} of {total} messages missing:\n{got:?}\n{twin:?}");
 }
+
+/// The twin's resident memory (bytes), from /proc.
+fn rss_bytes(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kib| kib * 1024)
+}
+
+/// Issue 20: a reliable reader that stops acknowledging (a Cyclone DDS process, SIGSTOPped
+/// once it has a frame of each camera) made each reliable writer keep every unacknowledged
+/// sample, up to RustDDS's 8192 a writer: a camera's 8192 frames of 131 kB are 1 GB. The
+/// patched RustDDS (vendor/rustdds/PATCHED.md) bounds a reliable writer's unacknowledged
+/// payload at 16 MiB; beyond it the twin's writes fail and are counted as drops. While the
+/// twin runs `dds-stalled-reader.toml` (2000 frames, 262 MB of camera topics) its resident
+/// memory stays within 100 MB of what it was when the reader stopped, drops are counted, and
+/// the run and its recording are whole.
+#[test]
+fn a_stalled_reliable_reader_costs_the_twin_bounded_memory() {
+    if !netns::enter("a_stalled_reliable_reader_costs_the_twin_bounded_memory", prepare) {
+        return;
+    }
+    let python = venv_python(PY_IMPORTS);
+    let proto = protocol("dds-stalled-reader.toml");
+    let out = testkit::temp_dir!("stalled");
+    let mut sim = sim_node(&proto, &out, &["--ros2", "--pace", "max", "--bus-wait-s", "4"])
+        .env("ROS_DOMAIN_ID", "9")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut reader = Command::new(&python)
+        .arg(testkit::oracle("dds_interop.py"))
+        .args(["--domain", "9", "--timeout-s", "60", "--stall"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(reader.stdout.take().unwrap()), &mut line)
+        .unwrap();
+    let ready: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    assert_eq!(ready["ready"], true, "the reader got no frame of each camera: {line}");
+    let reader_pid = reader.id().to_string();
+    assert!(Command::new("kill").args(["-STOP", &reader_pid]).status().unwrap().success());
+    let pid = sim.id();
+    let before = rss_bytes(pid).expect("the twin's VmRSS");
+    let done = std::sync::Arc::new(AtomicBool::new(false));
+    let sampler = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            let mut peak = 0;
+            while !done.load(Ordering::SeqCst) {
+                peak = peak.max(rss_bytes(pid).unwrap_or(0));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            peak
+        })
+    };
+    let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
+    done.store(true, Ordering::SeqCst);
+    let peak = sampler.join().unwrap();
+    let _ = Command::new("kill").args(["-KILL", &reader_pid]).status();
+    let _ = reader.wait();
+    assert!(sim_status.success(), "sim_node: {sim_status:?}");
+    let rep = report(&out, "dds-stalled-reader");
+    let dds = &rep["transports"]["dds"];
+    eprintln!(
+        "twin RSS when the reader stopped {} MB, peak after {} MB; dds {dds}",
+        before >> 20,
+        peak >> 20
+    );
+    assert!(peak < before + (100 << 20), "the twin grew from {} MB to {} MB", before >> 20, peak >> 20);
+    let (offered, sent, dropped) =
+        (dds["offered"].as_u64().unwrap(), dds["sent"].as_u64().unwrap(), dds["dropped"].as_u64().unwrap());
+    assert_eq!(offered, sent + dropped, "{dds}");
+    assert!(
+        dropped >= 1000,
+        "a reader stalled for 2000 frames, but only {dropped} drops were counted: {dds}"
+    );
+    let counts = message_counts(out.join("dds-stalled-reader.mcap"));
+    assert_eq!(counts["/spacegrains/camera/a/image_raw"], 1000, "{counts:?}");
+}

@@ -108,7 +108,7 @@ def main():
     root = args[0] if args else os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     long_fns, hot = [], []
     for dirpath, dirnames, files in os.walk(root):
-        dirnames[:] = [d for d in dirnames if d not in ("target", ".git", ".venv", "node_modules", "tests", "benches", "examples")]
+        dirnames[:] = [d for d in dirnames if d not in ("target", ".git", ".venv", "node_modules", "tests", "benches", "examples", "vendor")]
         for f in files:
             if not f.endswith(".rs") or f == "tests.rs":
                 continue

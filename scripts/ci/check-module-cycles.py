@@ -131,7 +131,7 @@ def main():
     failed = False
     checked = 0
     for dirpath, dirnames, _ in os.walk(root):
-        dirnames[:] = [d for d in dirnames if d not in ("target", ".git", ".venv", "node_modules")]
+        dirnames[:] = [d for d in dirnames if d not in ("target", ".git", ".venv", "node_modules", "vendor")]
         src = os.path.join(dirpath, "src")
         if not os.path.isfile(os.path.join(dirpath, "Cargo.toml")) or not os.path.isdir(src):
             continue

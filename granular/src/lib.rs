@@ -47,7 +47,8 @@ pub use model::{
     AccelerationField, BidisperseSetup, CellConfig, CellMotion, CellPreset, ConfigError, ContactParams,
     ContactTable, DriveSetting, Engine, EngineError, EngineKind, Fidelity, GrainInit, GrainSpecies, Grains,
     ImpactEvent, IntegrationConfig, Integrator, Kinematics1d, Material, NoGravity, PartitionAxis,
-    PartitionConfig, PistonConfig, PistonDrive, SimConfig, Stiffness, WallContact, WallFrame, WallId, Walls,
+    PartitionConfig, PistonConfig, PistonDrive, SimConfig, StartStage, Stiffness, WallContact, WallFrame,
+    WallId, Walls,
 };
 
 /// Builds the engine of `kind` for a configuration (random seeded placement).
@@ -55,9 +56,35 @@ pub use model::{
 /// # Errors
 /// [`EngineError`] if the configuration is invalid or the grains cannot be placed.
 pub fn build_engine(kind: EngineKind, config: SimConfig) -> Result<Box<dyn Engine>, EngineError> {
+    build_engine_reporting(kind, config, &mut |_| {})
+}
+
+/// [`build_engine`], telling `progress` where the start is: the placement's progress, then
+/// the engine's build. The same engine, bit for bit (the engines' `new` is this placement
+/// followed by `from_grains`).
+///
+/// ```
+/// use granular::{build_engine_reporting, CellPreset, EngineKind, StartStage};
+///
+/// let mut stages = Vec::new();
+/// let engine = build_engine_reporting(EngineKind::Event, CellPreset::set_s(100).config(), &mut |s| stages.push(s))
+///     .unwrap();
+/// assert_eq!(stages, [StartStage::Placing { placed: 100, total: 100 }, StartStage::Building { grains: 100 }]);
+/// assert_eq!(engine.grains().len(), 100);
+/// ```
+///
+/// # Errors
+/// [`EngineError`] if the configuration is invalid or the grains cannot be placed.
+pub fn build_engine_reporting(
+    kind: EngineKind,
+    config: SimConfig,
+    progress: &mut dyn FnMut(StartStage),
+) -> Result<Box<dyn Engine>, EngineError> {
+    let (_, init) = model::particles::seeded_start_reporting(&config, progress)?;
+    progress(StartStage::Building { grains: init.len() });
     Ok(match kind {
-        EngineKind::Dem => Box::new(SoftSphereEngine::new(config)?),
-        EngineKind::Event => Box::new(EventEngine::new(config)?),
+        EngineKind::Dem => Box::new(SoftSphereEngine::from_grains(config, &init)?),
+        EngineKind::Event => Box::new(EventEngine::from_grains(config, &init)?),
     })
 }
 

@@ -22,7 +22,7 @@ use sim_node::run::{
 
 mod cli;
 
-use cli::{studies, transports};
+use cli::{startup, studies, transports};
 
 /// The SpaceGrains digital twin.
 #[derive(Parser, Debug)]
@@ -273,7 +273,7 @@ fn main() {
 fn check(path: &Path, out: &Path, long_run: bool) -> Result<()> {
     let plan = RunPlan::new(Protocol::load(path)?, &RunOptions::default())?;
     let estimate = fits_the_machine(&plan, out, long_run)?;
-    plan.build_engine()?;
+    startup::with_progress(|progress| plan.build_engine_reporting(&mut |s| progress.record(s)))?;
     let p = &plan.protocol;
     println!("{}: ok ({}, {:.3} s simulated)", path.display(), p.name(), p.duration_s());
     println!("  needs {}", estimate.summary());
@@ -322,7 +322,9 @@ fn run(args: &RunCli) -> Result<i32> {
         .thread_name(|i| format!("engine-worker-{i}"))
         .build()?;
     // Build the engine (placement can still refuse) before anything is written.
-    let engine = pool.install(|| plan.build_engine())?;
+    let engine = startup::with_progress(|progress| {
+        pool.install(|| plan.build_engine_reporting(&mut |s| progress.record(s)))
+    })?;
     let (mut sink, mcap_path) = open_outputs(&plan, args)?;
     if plan.on_bus && bus.bus_wait_s > 0.0 {
         std::thread::sleep(std::time::Duration::from_secs_f64(bus.bus_wait_s));
@@ -373,7 +375,13 @@ struct Console {
     stop: Arc<AtomicBool>,
     pace: Pace,
     t_wall: Instant,
+    /// When stderr is no terminal (a batch log, a pipe) the bar is hidden: a plain line every
+    /// [`PLAIN_PROGRESS_EVERY`] instead, the last one at this wall time.
+    last_plain: Instant,
 }
+
+/// How often a run whose stderr is no terminal prints its progress.
+const PLAIN_PROGRESS_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
 
 impl Console {
     fn new(pace: Pace) -> Self {
@@ -389,7 +397,7 @@ impl Console {
             ProgressStyle::with_template("{bar:40} {msg} ETA {eta}")
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
-        Console { bar, stop, pace, t_wall: Instant::now() }
+        Console { bar, stop, pace, t_wall: Instant::now(), last_plain: Instant::now() }
     }
 }
 
@@ -399,7 +407,12 @@ impl RunMonitor for Console {
         self.bar.set_position((1000.0 * t_s / duration_s) as u64);
         let lag =
             if self.pace == Pace::Realtime { format!("  lag {:.2} s", pacing.lag_s) } else { String::new() };
-        self.bar.set_message(format!("t = {t_s:.3}/{duration_s:.3} s  RTF {rtf:.2e}{lag}"));
+        let message = format!("t = {t_s:.3}/{duration_s:.3} s  RTF {rtf:.2e}{lag}");
+        if self.bar.is_hidden() && self.last_plain.elapsed() >= PLAIN_PROGRESS_EVERY {
+            self.last_plain = Instant::now();
+            eprintln!("run: {message}");
+        }
+        self.bar.set_message(message);
     }
     fn stop_requested(&self) -> bool {
         self.stop.load(Ordering::SeqCst)

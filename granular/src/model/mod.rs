@@ -29,6 +29,6 @@ pub use interface::{
     AccelerationField, Engine, EngineKind, ImpactEvent, NoGravity, WallContact, GRAVITY_SAMPLE_S,
     MAX_PENDING_IMPACTS,
 };
-pub use particles::{GrainInit, Grains};
+pub use particles::{GrainInit, Grains, StartStage};
 pub use presets::{BidisperseSetup, CellPreset};
 pub use walls::{DriveSetting, Kinematics1d, PistonDrive, WallFrame, WallId, Walls};

@@ -101,12 +101,42 @@ impl Grains {
 /// Validates `config`, builds its walls and places its grains with [`random_placement`] seeded
 /// by `config.seed`: how both engines start, so a seed gives the same grains in either.
 pub fn seeded_start(config: &SimConfig) -> Result<(Walls, Vec<GrainInit>), EngineError> {
+    seeded_start_reporting(config, &mut |_| {})
+}
+
+/// [`seeded_start`], telling `progress` how far the placement is (see [`StartStage`]): the
+/// same grains, for a caller that shows a long start (millions of grains take minutes).
+pub fn seeded_start_reporting(
+    config: &SimConfig,
+    progress: &mut dyn FnMut(StartStage),
+) -> Result<(Walls, Vec<GrainInit>), EngineError> {
     config.validate()?;
     let walls = Walls::from_config(&config.cell);
     let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(config.seed);
-    let init = random_placement(config, &walls, &mut rng)?;
+    let init = random_placement_reporting(config, &walls, &mut rng, progress)?;
     Ok((walls, init))
 }
+
+/// Where an engine's start is, for [`seeded_start_reporting`] and
+/// [`crate::build_engine_reporting`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StartStage {
+    /// Grains being placed (reported every [`PLACEMENT_REPORT_EVERY`] grains and at the end).
+    Placing {
+        /// Grains placed so far.
+        placed: usize,
+        /// Grains to place.
+        total: usize,
+    },
+    /// The grains are placed; the engine builds its neighbour structures.
+    Building {
+        /// Grains placed.
+        grains: usize,
+    },
+}
+
+/// How often (in grains placed) the placement reports its progress.
+pub const PLACEMENT_REPORT_EVERY: usize = 1 << 16;
 
 /// Random sequential placement of non-overlapping grains at rest (PHYSICS.md §1.8), between
 /// the pistons' t = 0 positions and clear of partitions, larger species first. Deterministic
@@ -116,6 +146,16 @@ pub fn random_placement(
     cfg: &SimConfig,
     walls: &Walls,
     rng: &mut ChaCha8Rng,
+) -> Result<Vec<GrainInit>, EngineError> {
+    random_placement_reporting(cfg, walls, rng, &mut |_| {})
+}
+
+/// [`random_placement`], telling `progress` every [`PLACEMENT_REPORT_EVERY`] grains placed.
+pub fn random_placement_reporting(
+    cfg: &SimConfig,
+    walls: &Walls,
+    rng: &mut ChaCha8Rng,
+    progress: &mut dyn FnMut(StartStage),
 ) -> Result<Vec<GrainInit>, EngineError> {
     const MAX_ATTEMPTS: usize = 20_000;
     let total = cfg.grain_count();
@@ -183,6 +223,9 @@ pub fn random_placement(
                         omega: Vector3::zeros(),
                     });
                     ok = true;
+                    if placed.len().is_multiple_of(PLACEMENT_REPORT_EVERY) {
+                        progress(StartStage::Placing { placed: placed.len(), total });
+                    }
                     break;
                 }
             }
@@ -191,5 +234,6 @@ pub fn random_placement(
             }
         }
     }
+    progress(StartStage::Placing { placed: placed.len(), total });
     Ok(placed)
 }

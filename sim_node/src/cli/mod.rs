@@ -2,5 +2,6 @@
 //! `validate` / `sweep` subcommands. Argument parsing and console output only; the work is in
 //! the library.
 
+pub mod startup;
 pub mod studies;
 pub mod transports;

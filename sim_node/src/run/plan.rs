@@ -4,7 +4,9 @@
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result};
-use granular::{build_engine, AccelerationField, Engine, EngineKind, Fidelity, SimConfig};
+use granular::{
+    build_engine_reporting, AccelerationField, Engine, EngineKind, Fidelity, SimConfig, StartStage,
+};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
 
 use crate::bus::Pace;
@@ -102,7 +104,13 @@ impl RunPlan {
     /// Builds the engine: places the grains (which can still refuse). Call it in the thread
     /// pool the run uses.
     pub fn build_engine(&self) -> Result<Box<dyn Engine>> {
-        build_engine(self.engine, self.config.clone()).context("placing the grains")
+        self.build_engine_reporting(&mut |_| {})
+    }
+
+    /// [`RunPlan::build_engine`], telling `progress` how far the start is (the placement, then
+    /// the engine's build): the same engine.
+    pub fn build_engine_reporting(&self, progress: &mut dyn FnMut(StartStage)) -> Result<Box<dyn Engine>> {
+        build_engine_reporting(self.engine, self.config.clone(), progress).context("placing the grains")
     }
 
     /// The gravity field twice: one for the engine, one for the gravity topic.

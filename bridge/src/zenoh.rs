@@ -38,6 +38,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+pub mod acl_stats;
+
 use ::zenoh::bytes::ZBytes;
 use ::zenoh::key_expr::KeyExpr;
 use ::zenoh::liveliness::LivelinessToken;
@@ -204,19 +206,31 @@ pub fn access_control_summary(config: &::zenoh::Config) -> Option<String> {
         .collect();
     Some(format!(
         "access control on, default {default}, subjects: {}; what it refuses is dropped inside Zenoh, \
-         without a reply, and not counted by the twin",
+         without a reply, and counted when the transport closes",
         if subjects.is_empty() { "none".to_string() } else { subjects.join(", ") }
     ))
 }
 
-fn open_session(path: &Path) -> Result<Session, BusError> {
-    let config = load_config(path)?;
-    if let Some(summary) = access_control_summary(&config) {
-        eprintln!("zenoh: {}: {summary}", path.display());
-    }
-    ::zenoh::open(config)
+/// Opens the session of the configuration at `path`; whether it has an access-control list.
+/// A session with one opens its admin space for reading, where the twin counts what the list
+/// refused ([`acl_stats`]); peers see the admin space only where the list lets them query `@/**`
+/// (the shipped list does not).
+fn open_session(path: &Path) -> Result<(Session, bool), BusError> {
+    let mut config = load_config(path)?;
+    let access_control = match access_control_summary(&config) {
+        Some(summary) => {
+            eprintln!("zenoh: {}: {summary}", path.display());
+            config
+                .insert_json5("adminspace", "{ enabled: true, permissions: { read: true, write: false } }")
+                .map_err(|e| setup(format!("opening the admin space for the ACL's counts: {e}")))?;
+            true
+        }
+        None => false,
+    };
+    let session = ::zenoh::open(config)
         .wait()
-        .map_err(|e| setup(format!("opening the Zenoh session ({}): {e}", path.display())))
+        .map_err(|e| setup(format!("opening the Zenoh session ({}): {e}", path.display())))?;
+    Ok((session, access_control))
 }
 
 fn owned_key(topic: &str, key: String) -> Result<KeyExpr<'static>, BusError> {
@@ -317,6 +331,8 @@ struct Pending {
 /// The twin's Zenoh transport (see the module documentation).
 pub struct ZenohTransport {
     session: Session,
+    /// The configuration has an access-control list: count its refusals at shutdown.
+    access_control: bool,
     jobs: Option<SyncSender<Job>>,
     worker: Option<JoinHandle<()>>,
     /// Outlet index of each published topic, by ROS name.
@@ -343,7 +359,7 @@ impl ZenohTransport {
         if cfg.queue_depth == 0 {
             return Err(setup("queue_depth is 0: the outgoing buffer needs at least one slot"));
         }
-        let session = open_session(zenoh_config)?;
+        let (session, access_control) = open_session(zenoh_config)?;
         let node = node_identity(&session, cfg);
         let mut entities = NodeEntities {
             session: &session,
@@ -367,6 +383,7 @@ impl ZenohTransport {
         let tokens = entities.tokens;
         Ok(Self {
             session,
+            access_control,
             jobs: Some(worker.jobs),
             worker: Some(worker.thread),
             outlets,
@@ -378,6 +395,20 @@ impl ZenohTransport {
             _queryable: queryable,
             _tokens: tokens,
         })
+    }
+
+    /// Adds what the access-control list refused to `commands_refused_unauthorised` and logs it
+    /// by peer; a count that cannot be read is logged, never silently taken as zero.
+    fn count_acl_refusals(&self) {
+        match acl_stats::refused_by_acl(&self.session) {
+            Ok(refusals) => {
+                self.counters.commands_refused_unauthorised.fetch_add(refusals.total(), Ordering::Relaxed);
+                for (peer, n) in &refusals.by_peer {
+                    eprintln!("zenoh: the access-control list refused {n} messages from peer {peer}");
+                }
+            }
+            Err(e) => eprintln!("WARNING: zenoh: what the access-control list refused is not counted: {e}"),
+        }
     }
 
     /// The Zenoh session id (lowercase hex), the `<session_id>` of the liveliness tokens.
@@ -731,6 +762,9 @@ impl Transport for ZenohTransport {
         self._subscriber = None;
         self._queryable = None;
         self._tokens.clear();
+        if self.access_control {
+            self.count_acl_refusals();
+        }
         let _ = self.session.close().wait();
         Ok(self.counters.snapshot())
     }
@@ -757,7 +791,7 @@ impl ZenohListener {
         if cfg.queue_depth == 0 {
             return Err(setup("queue_depth is 0: the incoming buffer needs at least one slot"));
         }
-        let session = open_session(zenoh_config)?;
+        let (session, _) = open_session(zenoh_config)?;
         let node = node_identity(&session, cfg);
         let mut tokens = vec![declare_token(&session, &cfg.node_name, node.node_token())?];
         let (tx, heard) = mpsc::sync_channel::<Heard>(cfg.queue_depth);

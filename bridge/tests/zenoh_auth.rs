@@ -8,6 +8,7 @@
 //!   and its DriveCommands and its SetDrive query reach the twin, the query is answered;
 //! - an observer (same CA, another name) watches the telemetry, but none of its commands and
 //!   no query reaches the twin (Zenoh's ACL drops them inside the twin's session), no reply;
+//!   the twin counts them from its session's metrics (`commands_refused_unauthorised`, 11);
 //! - a rogue (the authorised name, signed by another CA), a client without any certificate and
 //!   a plain TCP client get no session at all.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -187,4 +188,7 @@ fn auth_body() {
     // Only the operator's commands reached the twin: nothing of anybody else was received.
     assert!(commands.iter().all(|id| *id == OPERATOR_ID), "{commands:?}");
     assert_eq!(stats.received, commands.len() as u64 + 1, "{stats:?}");
+    // The observer's ten puts and its query were refused inside Zenoh, and counted from the
+    // session's metrics (the peers without a session sent nothing that could be refused).
+    assert_eq!(stats.commands_refused_unauthorised, 11, "{stats:?}");
 }

@@ -199,7 +199,7 @@ fn rss_bytes(pid: u32) -> Option<u64> {
 /// payload at 16 MiB; beyond it the twin's writes fail and are counted as drops. While the
 /// twin runs `dds-stalled-reader.toml` (2000 frames, 262 MB of camera topics) its resident
 /// memory stays within 100 MB of what it was when the reader stopped, drops are counted, and
-/// the run and its recording are whole.
+/// the run and its recording are whole. Realtime pace: about 14 s of wall time.
 #[test]
 fn a_stalled_reliable_reader_costs_the_twin_bounded_memory() {
     if !netns::enter("a_stalled_reliable_reader_costs_the_twin_bounded_memory", prepare) {
@@ -208,7 +208,9 @@ fn a_stalled_reliable_reader_costs_the_twin_bounded_memory() {
     let python = venv_python(PY_IMPORTS);
     let proto = protocol("dds-stalled-reader.toml");
     let out = testkit::temp_dir!("stalled");
-    let mut sim = sim_node(&proto, &out, &["--ros2", "--pace", "max", "--bus-wait-s", "4"])
+    // Realtime pace: the reader is stopped within a few frames of its first, whatever the
+    // machine's load, so nearly all 2000 frames meet a reader that never acknowledges.
+    let mut sim = sim_node(&proto, &out, &["--ros2", "--pace", "realtime", "--bus-wait-s", "4"])
         .env("ROS_DOMAIN_ID", "9")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

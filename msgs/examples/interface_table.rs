@@ -20,6 +20,7 @@ fn main() -> Result<(), MsgsError> {
             Direction::Published => "published",
             Direction::Subscribed => "subscribed",
             Direction::Service => "service",
+            Direction::Recorded => "recorded",
         };
         let rate = match e.rate {
             Rate::Periodic { hz } => format!("{hz} Hz"),

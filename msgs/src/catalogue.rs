@@ -154,6 +154,8 @@ pub enum TopicKey {
     DriveCommand,
     /// `<ns>/drive/set` (service)
     DriveSet,
+    /// `<ns>/pus/packets` (recorded only: the PUS gateway's TCs and TMs)
+    PusPackets,
 }
 
 /// Which way an entry goes, seen from the twin.
@@ -165,6 +167,9 @@ pub enum Direction {
     Subscribed,
     /// The twin serves the service.
     Service,
+    /// The twin writes it to its recording only; no transport carries it (the PUS gateway's
+    /// raw packets, which went to the ground on their own link).
+    Recorded,
 }
 
 /// Default rate of an entry, in simulated time.
@@ -213,7 +218,9 @@ impl TopicSpec {
     pub fn dds_topic_names(&self) -> Vec<String> {
         match self.direction {
             Direction::Service => vec![format!("rq{}Request", self.name), format!("rr{}Reply", self.name)],
-            Direction::Published | Direction::Subscribed => vec![format!("rt{}", self.name)],
+            Direction::Published | Direction::Subscribed | Direction::Recorded => {
+                vec![format!("rt{}", self.name)]
+            }
         }
     }
 
@@ -312,6 +319,7 @@ impl Catalogue {
         }
         entries.extend(telemetry_entries(&prefix));
         entries.extend(command_entries(&prefix));
+        entries.push(gateway_entry(&prefix));
         Self { namespace, entries }
     }
 
@@ -543,4 +551,17 @@ fn command_entries(prefix: &str) -> [TopicSpec; 2] {
             description: "drive command as a service; the response is the acknowledgement",
         },
     ]
+}
+
+/// The PUS gateway's raw packets (docs/pus.md), recorded only, last in the catalogue.
+fn gateway_entry(prefix: &str) -> TopicSpec {
+    TopicSpec {
+        key: TopicKey::PusPackets,
+        name: format!("{prefix}/pus/packets"),
+        ros_type: spacegrains_msgs::SpacePacket::ROS_NAME,
+        rate: Rate::OnEvent,
+        qos: SENSOR_QOS,
+        direction: Direction::Recorded,
+        description: "every TC the PUS gateway took and every TM it sent (sim_node run --pus only); recorded, not on the bus",
+    }
 }

@@ -121,6 +121,12 @@ const EMBEDDED: &[(&str, &str, &str, &str)] = &[
         "ProtocolEvent",
         include_str!("../msg_defs/spacegrains_msgs/msg/ProtocolEvent.msg"),
     ),
+    (
+        "spacegrains_msgs",
+        "msg",
+        "SpacePacket",
+        include_str!("../msg_defs/spacegrains_msgs/msg/SpacePacket.msg"),
+    ),
     ("spacegrains_msgs", "srv", "SetDrive", include_str!("../msg_defs/spacegrains_msgs/srv/SetDrive.srv")),
 ];
 

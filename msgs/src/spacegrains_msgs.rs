@@ -236,6 +236,25 @@ impl ProtocolEvent {
     pub const CHECK_FAILED: u8 = 3;
 }
 
+/// `spacegrains_msgs/msg/SpacePacket`: a CCSDS Space Packet the PUS gateway took or sent.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SpacePacket {
+    /// Simulated time when the gateway took or sent it.
+    pub header: Header,
+    /// [`Self::UPLINK`] or [`Self::DOWNLINK`].
+    pub direction: u8,
+    /// The whole packet.
+    #[serde(with = "crate::cdr::bytes")]
+    pub data: Vec<u8>,
+}
+
+impl SpacePacket {
+    /// `direction`: a telecommand from the ground.
+    pub const UPLINK: u8 = 0;
+    /// `direction`: a telemetry packet to the ground.
+    pub const DOWNLINK: u8 = 1;
+}
+
 /// `spacegrains_msgs/srv/SetDrive_Request`: the request of the SetDrive service (the fields
 /// of [`DriveCommand`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -327,5 +346,6 @@ crate::ros_message!(Impact, "spacegrains_msgs/msg/Impact");
 crate::ros_message!(ImpactArray, "spacegrains_msgs/msg/ImpactArray");
 crate::ros_message!(ScienceTelemetry, "spacegrains_msgs/msg/ScienceTelemetry");
 crate::ros_message!(ProtocolEvent, "spacegrains_msgs/msg/ProtocolEvent");
+crate::ros_message!(SpacePacket, "spacegrains_msgs/msg/SpacePacket");
 crate::ros_message!(SetDriveRequest, "spacegrains_msgs/srv/SetDrive_Request");
 crate::ros_message!(SetDriveResponse, "spacegrains_msgs/srv/SetDrive_Response");

@@ -628,6 +628,7 @@ fn rust_types_match_their_msg_definitions() {
     check_against_definition::<spacegrains_msgs::ImpactArray>();
     check_against_definition::<spacegrains_msgs::ScienceTelemetry>();
     check_against_definition::<spacegrains_msgs::ProtocolEvent>();
+    check_against_definition::<spacegrains_msgs::SpacePacket>();
     check_against_definition::<spacegrains_msgs::SetDriveRequest>();
     check_against_definition::<spacegrains_msgs::SetDriveResponse>();
 }
@@ -824,8 +825,8 @@ fn catalogue_lists_every_icd_topic() {
     let catalogue = Catalogue::default();
     assert_eq!(catalogue.namespace(), "/spacegrains");
     let entries = catalogue.entries();
-    // clock, cell/grains, 3 per piston, 3 per wall, 2 per camera, 8 others.
-    assert_eq!(entries.len(), 1 + 1 + 3 * 2 + 3 * 6 + 2 * 2 + 8);
+    // clock, cell/grains, 3 per piston, 3 per wall, 2 per camera, 8 others, the PUS packets.
+    assert_eq!(entries.len(), 1 + 1 + 3 * 2 + 3 * 6 + 2 * 2 + 8 + 1);
     let names: std::collections::BTreeSet<&str> = entries.iter().map(|e| e.name.as_str()).collect();
     assert_eq!(names.len(), entries.len(), "names are unique");
     for expected in [
@@ -847,6 +848,7 @@ fn catalogue_lists_every_icd_topic() {
         "/spacegrains/protocol/events",
         "/spacegrains/drive/command",
         "/spacegrains/drive/set",
+        "/spacegrains/pus/packets",
     ] {
         assert!(names.contains(expected), "{expected}");
     }

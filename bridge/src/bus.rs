@@ -1,4 +1,5 @@
-//! The contract between the twin and a network transport (ROS 2 over DDS, Zenoh).
+//! The contract between the twin and a network transport (ROS 2 over DDS, Zenoh, the PUS
+//! gateway).
 //!
 //! The simulation hands each serialised message (CDR with its 4-byte encapsulation header,
 //! exactly what goes into the MCAP recording) to every [`Transport`] it runs with, and polls
@@ -329,6 +330,19 @@ impl Counters {
     }
 }
 
+/// One packet a transport took from or sent to its ground, kept for the recording
+/// (`<ns>/pus/packets`): the PUS gateway's TCs and TMs ([`Transport::take_packets`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RawPacket {
+    /// Simulated time (ns) when it was taken or sent (the transport's clock: the stamps it
+    /// was given).
+    pub stamp_ns: i64,
+    /// true: from the ground (a TC); false: to it (a TM).
+    pub uplink: bool,
+    /// The whole packet.
+    pub bytes: Vec<u8>,
+}
+
 /// A network transport of the twin. See the module documentation for the rules.
 pub trait Transport: Send {
     /// Short name, `"dds"` or `"zenoh"`.
@@ -337,6 +351,11 @@ pub trait Transport: Send {
     /// Offers one message of `topic` with header stamp / source time `stamp_ns` (simulated
     /// time, ns). Never blocks; a full buffer drops the message and counts it.
     fn publish(&mut self, topic: &TopicSpec, stamp_ns: i64, cdr: &[u8]) -> Result<(), BusError>;
+
+    /// The node's simulated time now (ns), told before each [`Transport::poll`]: a transport
+    /// with a clock of its own (the PUS gateway's on-board time, its time-based schedule) keeps
+    /// to it. The default ignores it.
+    fn set_time(&mut self, _sim_ns: i64) {}
 
     /// Moves everything received since the last call into `into`, without blocking.
     fn poll(&mut self, into: &mut Vec<Incoming>) -> Result<(), BusError>;
@@ -353,6 +372,11 @@ pub trait Transport: Send {
     fn subscribers(&self, _topic: &TopicSpec) -> Option<usize> {
         None
     }
+
+    /// Moves the raw packets exchanged with the ground since the last call into `into`, for
+    /// the recording. Transports that carry the catalogue's messages themselves have none (the
+    /// default).
+    fn take_packets(&mut self, _into: &mut Vec<RawPacket>) {}
 
     /// Flushes what is queued (waiting at most `timeout`) and closes the transport.
     fn shutdown(&mut self, timeout: std::time::Duration) -> Result<TransportStats, BusError>;

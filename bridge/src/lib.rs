@@ -11,6 +11,7 @@
 //! | [`rmw_zenoh`] | rmw_zenoh's key expressions, liveliness tokens and attachment (always built) |
 //! | `zenoh` | the Zenoh transport and listener (cargo feature `zenoh`) |
 //! | `rerun_sink` (feature `rerun`) | logs the same messages to a Rerun viewer or `.rrd` file (speed classes from `granular`) |
+//! | `pus` | the CCSDS / PUS-C gateway over UDP or TCP, and its XTCE database (feature `pus`, docs/pus.md) |
 //! | [`replay`] | reads MCAP recordings (damaged ones too) and replays them onto the bus, into a new MCAP file or into Rerun |
 //!
 //! The bridge owns its error types ([`RecordError`]); the libraries it uses stay out of its API.
@@ -21,6 +22,8 @@ pub mod bus;
 #[cfg(feature = "dds")]
 pub mod dds;
 pub mod error;
+#[cfg(feature = "pus")]
+pub mod pus;
 pub mod record;
 pub mod record_cmd;
 pub mod replay;
@@ -31,6 +34,8 @@ pub mod transports;
 #[cfg(feature = "zenoh")]
 pub mod zenoh;
 
-pub use bus::{BusConfig, BusError, Heard, Incoming, Listener, ReplyToken, Transport, TransportStats};
+pub use bus::{
+    BusConfig, BusError, Heard, Incoming, Listener, RawPacket, ReplyToken, Transport, TransportStats,
+};
 pub use error::RecordError;
 pub use record::{ChannelId, McapRecorder, RecorderOptions, RecordingSummary, TopicSummary};

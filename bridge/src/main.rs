@@ -53,6 +53,13 @@ enum Command {
     /// bad input (nothing replayed); 3: stopped on an error; 4: the file was damaged (what was
     /// readable was replayed).
     Replay(ReplayArgs),
+    /// Write the XTCE 1.2 mission database of the PUS gateway (every TM packet it sends and TC
+    /// it takes; docs/pus.md). The repository ships it as spacegrains.xtce.xml.
+    Xtce {
+        /// Output file.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -136,6 +143,19 @@ struct RerunArgs {
     rerun_scalar_hz: f64,
 }
 
+/// `bridge xtce --out FILE`.
+fn xtce(out: &std::path::Path) -> Result<()> {
+    #[cfg(feature = "pus")]
+    {
+        std::fs::write(out, bridge::pus::xtce::document())
+            .with_context(|| format!("writing {}", out.display()))
+    }
+    #[cfg(not(feature = "pus"))]
+    {
+        anyhow::bail!("{}: this build has no `pus` feature", out.display())
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
@@ -148,6 +168,13 @@ fn main() {
                 }
             }
         }
+        Command::Xtce { out } => match xtce(&out) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                2
+            }
+        },
         Command::Replay(args) => match replay_cmd(args) {
             Ok(code) => code,
             Err(e) => {

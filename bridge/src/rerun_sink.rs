@@ -361,7 +361,8 @@ impl RerunLogger {
             | TopicKey::WallForceSamples(_)
             | TopicKey::WallImpacts(_)
             | TopicKey::CameraInfo(_)
-            | TopicKey::DriveSet => Ok(false),
+            | TopicKey::DriveSet
+            | TopicKey::PusPackets => Ok(false),
         }
     }
 

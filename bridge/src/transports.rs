@@ -34,6 +34,29 @@ pub fn open_transports(
     Ok(out)
 }
 
+/// Opens the PUS gateway (`--pus ENDPOINT`, docs/pus.md) for the twin of `catalogue`, its
+/// mission epoch `epoch_unix_ns` (ns since the Unix epoch; 0: the run's start as today's
+/// stamps count it). Without the `pus` feature: an error naming it.
+pub fn open_pus(
+    endpoint: &str,
+    epoch_unix_ns: i64,
+    catalogue: &msgs::catalogue::Catalogue,
+) -> Result<Box<dyn Transport>, BusError> {
+    #[cfg(feature = "pus")]
+    {
+        let endpoint = endpoint
+            .parse::<crate::pus::PusEndpoint>()
+            .map_err(|message| BusError::Setup { transport: "pus", message })?;
+        let cfg = crate::pus::PusConfig { epoch_unix_ns, ..crate::pus::PusConfig::new(endpoint) };
+        Ok(Box::new(crate::pus::PusTransport::open(&cfg, catalogue)?))
+    }
+    #[cfg(not(feature = "pus"))]
+    {
+        let _ = (endpoint, epoch_unix_ns, catalogue);
+        Err(BusError::Setup { transport: "pus", message: "this build has no `pus` feature".into() })
+    }
+}
+
 /// Opens the listeners (`bridge record`) for the same options as [`open_transports`].
 pub fn open_listeners(
     cfg: &BusConfig,

@@ -14,10 +14,10 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
-use bridge::{Incoming, Transport, TransportStats};
+use bridge::{Incoming, RawPacket, Transport, TransportStats};
 use msgs::catalogue::{Catalogue, TopicKey};
 use msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
-use msgs::spacegrains_msgs::{DriveCommand as WireCommand, SetDriveRequest, SetDriveResponse};
+use msgs::spacegrains_msgs::{DriveCommand as WireCommand, SetDriveRequest, SetDriveResponse, SpacePacket};
 
 use crate::instrument::drive::{CommandAck, DriveCommand, PistonSel};
 use crate::instrument::{Instrument, Output, OutputSink};
@@ -113,6 +113,17 @@ pub struct Fanout {
     /// Pacing figures added to `/diagnostics` when set.
     pacing: Option<(Pace, PacingState)>,
     commands: CommandCounts,
+    /// The transports' raw ground traffic on its way to the recording.
+    packets: Vec<RawPacket>,
+}
+
+/// The topics a run records: the plan's, and `<ns>/pus/packets` when it has a PUS gateway
+/// (only then: a run without one records exactly what it did before the gateway existed).
+pub fn recorded_keys(mut plan_keys: Vec<TopicKey>, pus_gateway: bool) -> Vec<TopicKey> {
+    if pus_gateway {
+        plan_keys.push(TopicKey::PusPackets);
+    }
+    plan_keys
 }
 
 /// Commands the node took from the bus.
@@ -147,6 +158,7 @@ impl Fanout {
             catalogue,
             pacing: None,
             commands: CommandCounts::default(),
+            packets: Vec::new(),
         }
     }
 
@@ -188,6 +200,24 @@ impl Fanout {
                 a.errors += 1;
                 a.last_error = Some(e.to_string());
             }
+        }
+        self.record_packets()
+    }
+
+    /// Writes the raw packets the transports exchanged with their ground (the PUS gateway's
+    /// TCs and TMs) to `<ns>/pus/packets`.
+    fn record_packets(&mut self) -> Result<()> {
+        for a in &mut self.transports {
+            a.transport.take_packets(&mut self.packets);
+        }
+        for p in std::mem::take(&mut self.packets) {
+            let t_s = p.stamp_ns as f64 * 1e-9;
+            let msg = SpacePacket {
+                header: msgs::std_msgs::Header { stamp: ros_time(t_s), frame_id: String::new() },
+                direction: if p.uplink { SpacePacket::UPLINK } else { SpacePacket::DOWNLINK },
+                data: p.bytes,
+            };
+            self.mcap.write_key(TopicKey::PusPackets, t_s, &msgs::encode_cdr(&msg)?)?;
         }
         Ok(())
     }
@@ -348,6 +378,7 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
     let mut buf = Vec::new();
     for i in 0..fan.transports.len() {
         buf.clear();
+        fan.transports[i].transport.set_time((inst.time_s() * 1e9).round() as i64);
         fan.transports[i].transport.poll(&mut buf)?;
         for inc in buf.drain(..) {
             handled += 1;
@@ -399,6 +430,7 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
                 fan.commands.rejected += 1;
             }
         }
+        fan.record_packets()?;
     }
     fan.commands.max_per_poll = fan.commands.max_per_poll.max(handled as u64);
     Ok(handled)

@@ -110,6 +110,11 @@ struct BusArgs {
     /// Also publish over Zenoh (rmw_zenoh key convention) with this Zenoh configuration file.
     #[arg(long, value_name = "CONFIG")]
     zenoh: Option<PathBuf>,
+    /// Also serve ground software as a CCSDS / PUS-C payload (docs/pus.md): `udp:HOST:PORT`
+    /// or `tcp:HOST:PORT` on the loopback (`,tm=HOST:PORT` for a fixed UDP TM destination,
+    /// `,remote` to allow another address). Its TCs and TMs are recorded on `<ns>/pus/packets`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pus: Option<String>,
     /// ROS node name.
     #[arg(long, default_value = "spacegrains_twin")]
     node_name: String,
@@ -117,8 +122,8 @@ struct BusArgs {
     #[arg(long, default_value = msgs::catalogue::DEFAULT_NAMESPACE)]
     namespace: String,
     /// max: as fast as the engine runs; realtime: simulated time never runs ahead of the wall
-    /// clock (lag and real-time factor in /diagnostics). Default: realtime with --ros2 or
-    /// --zenoh, max without a bus.
+    /// clock (lag and real-time factor in /diagnostics). Default: realtime with --ros2,
+    /// --zenoh or --pus, max without a bus.
     #[arg(long, value_parser = parse_pace)]
     pace: Option<Pace>,
     /// With a bus: seconds to wait after joining it before the first step, so that peers
@@ -304,7 +309,7 @@ fn run(args: &RunCli) -> Result<i32> {
         fidelity: args.fidelity,
         engine: args.engine,
         pace: bus.pace,
-        on_bus: bus.ros2 || bus.zenoh.is_some(),
+        on_bus: bus.ros2 || bus.zenoh.is_some() || bus.pus.is_some(),
         until_s: args.until,
     };
     let plan = RunPlan::new(Protocol::load(&args.protocol)?, &options)?;
@@ -353,7 +358,8 @@ fn open_outputs(plan: &RunPlan, args: &RunCli) -> Result<(Fanout, PathBuf)> {
         ..bridge::RecorderOptions::default()
     };
     let transports = transports::open_transports(&args.bus, &catalogue)?;
-    let mut mcap = McapSink::create(&mcap_path, catalogue.clone(), &plan.topic_keys(&catalogue), options)?;
+    let keys = sim_node::bus::recorded_keys(plan.topic_keys(&catalogue), args.bus.pus.is_some());
+    let mut mcap = McapSink::create(&mcap_path, catalogue.clone(), &keys, options)?;
     for tap in rerun_tap::open(&args.rerun, &catalogue)? {
         mcap.add_tap(tap);
     }

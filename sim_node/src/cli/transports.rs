@@ -1,4 +1,4 @@
-//! Opens the transports `sim_node run` was asked for (`--ros2`, `--zenoh CONFIG`).
+//! Opens the transports `sim_node run` was asked for (`--ros2`, `--zenoh CONFIG`, `--pus ENDPOINT`).
 
 use anyhow::{Context, Result};
 use bridge::{BusConfig, Transport};
@@ -7,11 +7,17 @@ use msgs::catalogue::Catalogue;
 use crate::BusArgs;
 
 /// One transport per bus option, all sharing one [`BusConfig`] (domain from ROS_DOMAIN_ID).
+/// The PUS gateway counts its on-board time from the run's start (mission epoch 0: today's
+/// stamps count t = 0 as the Unix epoch).
 pub fn open_transports(bus: &BusArgs, catalogue: &Catalogue) -> Result<Vec<Box<dyn Transport>>> {
-    if !bus.ros2 && bus.zenoh.is_none() {
-        return Ok(Vec::new());
+    let mut out = Vec::new();
+    if bus.ros2 || bus.zenoh.is_some() {
+        let cfg = BusConfig::from_env(&bus.node_name, catalogue.namespace())?;
+        out = bridge::transports::open_transports(&cfg, bus.ros2, bus.zenoh.as_deref(), catalogue)
+            .context("--ros2/--zenoh")?;
     }
-    let cfg = BusConfig::from_env(&bus.node_name, catalogue.namespace())?;
-    bridge::transports::open_transports(&cfg, bus.ros2, bus.zenoh.as_deref(), catalogue)
-        .context("--ros2/--zenoh")
+    if let Some(endpoint) = &bus.pus {
+        out.push(bridge::transports::open_pus(endpoint, 0, catalogue).context("--pus")?);
+    }
+    Ok(out)
 }

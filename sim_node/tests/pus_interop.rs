@@ -1,0 +1,126 @@
+//! The twin as a PUS-C payload, end to end: `sim_node run --pus udp:127.0.0.1:PORT` operated by
+//! PyPI `tmtccmd` 8.2.0 with `spacepackets` 0.28 (scripts/oracles/pus_ground.py), software
+//! nobody here wrote: a ping, a good drive command that housekeeping follows, every kind of bad
+//! packet (acceptance failures) and of refused drive command (start failures, with the reasons
+//! `drive/ack` gives), a housekeeping interval, a stop, a time-tagged command released at its
+//! on-board time. The recording holds every TC the ground sent and every TM it received on
+//! `<ns>/pus/packets`.
+//!
+//! Network safety: each test re-executes itself inside a private network namespace with only
+//! the loopback interface (`testkit::netns`), and every address is 127.0.0.1.
+//!
+//! Needs: root (for `unshare -n`), Python 3 (the venv is set up with `scripts/setup-python.sh`).
+#![cfg(feature = "pus")]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeSet;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+mod bus_support;
+use bus_support::*;
+use msgs::spacegrains_msgs::{CommandAck, SpacePacket};
+use testkit::recording::{messages_by_topic, read};
+use testkit::{netns, venv_python};
+
+const PY_IMPORTS: &str = "tmtccmd, spacepackets";
+
+fn prepare() {
+    venv_python(PY_IMPORTS);
+}
+
+/// Runs the twin with `--pus ENDPOINT` and the ground oracle with `oracle_args`; returns the
+/// oracle's summary and the twin's output folder.
+fn operate(endpoint: &str, oracle_args: &[&str]) -> (serde_json::Value, testkit::TempDir) {
+    let python = venv_python(PY_IMPORTS);
+    let out = testkit::temp_dir!("pus");
+    let mut sim =
+        sim_node(&protocol("pus-interop.toml"), out.path(), &["--pus", endpoint, "--bus-wait-s", "0.5"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+    let py = Command::new(&python).arg(testkit::oracle("pus_ground.py")).args(oracle_args).output().unwrap();
+    let status = wait_timeout(&mut sim, Duration::from_secs(120), "sim_node run --pus");
+    let py_out = String::from_utf8_lossy(&py.stdout);
+    eprintln!("{}", String::from_utf8_lossy(&py.stderr));
+    assert!(status.success(), "sim_node: {status:?}");
+    let summary: serde_json::Value =
+        serde_json::from_str(py_out.lines().last().unwrap_or("{}")).unwrap_or(serde_json::Value::Null);
+    assert_eq!(summary["ok"], true, "pus_ground.py ({:?}): {py_out}", py.status);
+    (summary, out)
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+#[test]
+fn tmtccmd_operates_the_twin_over_udp() {
+    if !netns::enter("tmtccmd_operates_the_twin_over_udp", prepare) {
+        return;
+    }
+    let (summary, out) = operate("udp:127.0.0.1:10025", &["--port", "10025"]);
+    let by_topic = messages_by_topic(&read(out.path().join("pus-interop.mcap")));
+
+    // Every TC sent and every TM received is in the recording, each way.
+    let packets: Vec<SpacePacket> =
+        by_topic["/spacegrains/pus/packets"].iter().map(|m| msgs::decode_cdr(&m.data).unwrap()).collect();
+    let recorded = |dir: u8| -> BTreeSet<String> {
+        packets.iter().filter(|p| p.direction == dir).map(|p| hex(&p.data)).collect()
+    };
+    let (up, down) = (recorded(SpacePacket::UPLINK), recorded(SpacePacket::DOWNLINK));
+    let sent = summary["sent"].as_array().unwrap();
+    let received = summary["received"].as_array().unwrap();
+    assert!(sent.len() >= 18 && received.len() > 100, "{} sent, {} received", sent.len(), received.len());
+    for tc in sent {
+        assert!(up.contains(tc.as_str().unwrap()), "TC {tc} not recorded");
+    }
+    for tm in received {
+        assert!(down.contains(tm.as_str().unwrap()), "TM {tm} not recorded");
+    }
+    assert_eq!(summary["hk_sids"], serde_json::json!([1, 2, 3, 4, 5]), "{}", summary["hk_sids"]);
+
+    // The start failures carry exactly the reasons drive/ack gave.
+    let acks: Vec<(u64, CommandAck)> = by_topic["/spacegrains/drive/ack"]
+        .iter()
+        .map(|m| (m.log_time, msgs::decode_cdr(&m.data).unwrap()))
+        .collect();
+    let refusals = summary["refusals"].as_array().unwrap();
+    assert_eq!(refusals.len(), 4);
+    for r in refusals {
+        let id = r["id"].as_u64().unwrap() as u32;
+        let (_, ack) =
+            acks.iter().find(|(_, a)| a.id == id).unwrap_or_else(|| panic!("no drive/ack for {id}"));
+        assert!(!ack.accepted);
+        assert_eq!(ack.reason, r["reason"].as_str().unwrap(), "command {id}");
+    }
+    // The time-tagged command was applied within 1 ms of its release time.
+    let release_s = summary["scheduled"]["release_t_s"].as_f64().unwrap();
+    let (log_ns, ack) = acks.iter().find(|(_, a)| a.id == 103).expect("the scheduled command's ack");
+    assert!(ack.accepted, "{ack:?}");
+    let applied_s = *log_ns as f64 * 1e-9;
+    assert!((applied_s - release_s).abs() <= 1e-3, "released at {release_s} s, applied at {applied_s} s");
+
+    // The run report counts what the gateway did.
+    let rep = report(out.path(), "pus-interop");
+    let pus = &rep["transports"]["pus"];
+    let offered = pus["offered"].as_u64().unwrap();
+    assert_eq!(offered, pus["sent"].as_u64().unwrap() + pus["dropped"].as_u64().unwrap(), "{pus}");
+    assert_eq!(pus["received"].as_u64().unwrap(), sent.len() as u64, "{pus}");
+}
+
+/// A run without `--pus` records no packet topic: the recordings stay what they were.
+#[test]
+fn a_run_without_a_gateway_records_no_packet_topic() {
+    let out = testkit::temp_dir!("nopus");
+    let st = sim_node(&protocol("pus-interop.toml"), out.path(), &["--until", "0.05"])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let by_topic = messages_by_topic(&read(out.path().join("pus-interop.mcap")));
+    assert!(!by_topic.contains_key("/spacegrains/pus/packets"));
+    let summary = testkit::recording::summary(&read(out.path().join("pus-interop.mcap")));
+    assert!(summary.channels.values().all(|c| c.topic != "/spacegrains/pus/packets"));
+}

@@ -23,7 +23,7 @@ use msgs::spacegrains_msgs::{CommandAck, SpacePacket};
 use testkit::recording::{messages_by_topic, read};
 use testkit::{netns, venv_python};
 
-const PY_IMPORTS: &str = "tmtccmd, spacepackets";
+const PY_IMPORTS: &str = "tmtccmd, spacepackets, space_packet_parser, mcap_ros2";
 
 fn prepare() {
     venv_python(PY_IMPORTS);
@@ -49,6 +49,17 @@ fn operate(endpoint: &str, oracle_args: &[&str]) -> (serde_json::Value, testkit:
         serde_json::from_str(py_out.lines().last().unwrap_or("{}")).unwrap_or(serde_json::Value::Null);
     assert_eq!(summary["ok"], true, "pus_ground.py ({:?}): {py_out}", py.status);
     (summary, out)
+}
+
+/// The XTCE file in the repository is what `bridge xtce` writes now.
+#[test]
+fn the_shipped_xtce_file_is_up_to_date() {
+    let shipped =
+        std::fs::read_to_string(testkit::repo_root().join(bridge::pus::xtce::SHIPPED_PATH)).unwrap();
+    assert!(
+        shipped == bridge::pus::xtce::document(),
+        "spacegrains.xtce.xml is stale: run `cargo run -p bridge -- xtce --out spacegrains.xtce.xml`"
+    );
 }
 
 fn hex(b: &[u8]) -> String {
@@ -101,6 +112,23 @@ fn tmtccmd_operates_the_twin_over_udp() {
     assert!(ack.accepted, "{ack:?}");
     let applied_s = *log_ns as f64 * 1e-9;
     assert!((applied_s - release_s).abs() <= 1e-3, "released at {release_s} s, applied at {applied_s} s");
+
+    // space-packet-parser decodes every HK and event packet with the shipped XTCE file alone,
+    // and the values are the recording's.
+    let xtce = Command::new(venv_python(PY_IMPORTS))
+        .arg(testkit::oracle("pus_xtce.py"))
+        .arg(out.path().join("pus-interop.mcap"))
+        .arg("--xtce")
+        .arg(testkit::repo_root().join("spacegrains.xtce.xml"))
+        .output()
+        .unwrap();
+    let xtce_out = String::from_utf8_lossy(&xtce.stdout);
+    eprintln!("{}", String::from_utf8_lossy(&xtce.stderr));
+    let decoded: serde_json::Value = serde_json::from_str(xtce_out.lines().last().unwrap_or("{}")).unwrap();
+    assert_eq!(decoded["ok"], true, "pus_xtce.py: {xtce_out}");
+    for kind in ["drive", "pistons", "walls", "gravity", "science", "command_rejected"] {
+        assert!(decoded["counts"][kind].as_u64().unwrap_or(0) > 0, "no {kind} packet decoded: {decoded}");
+    }
 
     // The run report counts what the gateway did.
     let rep = report(out.path(), "pus-interop");

@@ -359,8 +359,8 @@ impl Gateway {
         }
     }
 
-    /// A message the node published: the clock moves on; completions, housekeeping and events
-    /// that are due go out.
+    /// A message the node published: the clock moves on; completions and events that are due
+    /// go out.
     pub fn on_publish(&mut self, key: TopicKey, stamp_ns: i64, cdr: &[u8]) {
         self.now_ns = self.now_ns.max(stamp_ns);
         self.latest.note(key, cdr);
@@ -379,10 +379,15 @@ impl Gateway {
         if let Some((subtype, id, values)) = event {
             self.event(subtype, id, &values);
         }
-        self.housekeeping();
     }
 
-    fn housekeeping(&mut self) {
+    /// The housekeeping reports due by now, each from the latest message of its topics. Called
+    /// at the node's polls, between engine chunks, when every message stamped before now has
+    /// been published: a report never mixes two sample times.
+    pub fn housekeeping(&mut self) {
+        if !self.ground {
+            return;
+        }
         for (i, s) in STRUCTURES.iter().enumerate() {
             let interval_ns = i64::from(self.intervals_ms[i]) * 1_000_000;
             if interval_ns == 0 {

@@ -73,6 +73,8 @@ impl Transport for PusTransport {
             self.gateway.on_tc(&packet, into);
         }
         self.gateway.release_due(into);
+        self.gateway.set_ground(self.link.has_ground());
+        self.gateway.housekeeping();
         self.flush();
         Ok(())
     }

@@ -152,3 +152,131 @@ fn a_run_without_a_gateway_records_no_packet_topic() {
     let summary = testkit::recording::summary(&read(out.path().join("pus-interop.mcap")));
     assert!(summary.channels.values().all(|c| c.topic != "/spacegrains/pus/packets"));
 }
+
+/// CRC-16/CCITT-FALSE, as PUS packets end with.
+fn crc16(data: &[u8]) -> u16 {
+    let mut crc = 0xffffu16;
+    for &b in data {
+        crc ^= u16::from(b) << 8;
+        for _ in 0..8 {
+            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x1021 } else { crc << 1 };
+        }
+    }
+    crc
+}
+
+/// A PUS-C TC of the gateway's APID (ack flags all set).
+fn tc(service: u8, subtype: u8, seq: u16, data: &[u8]) -> Vec<u8> {
+    let apid = bridge::pus::APID;
+    let len = (5 + data.len() + 2 - 1) as u16;
+    let mut p = vec![0x18 | (apid >> 8) as u8, apid as u8, 0xc0 | ((seq >> 8) as u8 & 0x3f), seq as u8];
+    p.extend(len.to_be_bytes());
+    p.extend([0x2f, service, subtype, 0, 0]);
+    p.extend(data);
+    let crc = crc16(&p);
+    p.extend(crc.to_be_bytes());
+    p
+}
+
+/// 10 000 packets: pings and drive commands mutated (a byte changed, cut, extended) and plain
+/// random bytes, from a fixed xorshift seed.
+fn fuzz_packets(n: usize) -> Vec<Vec<u8>> {
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut drive = vec![0, 1, 0, 0, 0, 9, 2];
+    for v in [0.001f64, 10.0, f64::NAN, 0.05] {
+        drive.extend(v.to_be_bytes());
+    }
+    (0..n)
+        .map(|i| {
+            let seq = i as u16;
+            let mut p = match next() % 3 {
+                0 => tc(17, 1, seq, &[]),
+                1 => tc(8, 1, seq, &drive),
+                _ => (0..next() % 64).map(|_| next() as u8).collect(),
+            };
+            match next() % 4 {
+                0 if !p.is_empty() => {
+                    let at = (next() as usize) % p.len();
+                    p[at] ^= (next() as u8) | 1;
+                }
+                1 => p.truncate((next() as usize) % (p.len() + 1)),
+                2 => p.extend((0..1 + next() % 8).map(|_| next() as u8)),
+                _ => {}
+            }
+            p
+        })
+        .collect()
+}
+
+/// 10 000 random and mutated TCs while the twin runs: it neither panics nor fails, receives every
+/// one (none lost unseen), and its telemetry is what the same run records without a gateway.
+#[test]
+fn ten_thousand_mutated_tcs_leave_the_recording_unaffected() {
+    if !netns::enter("ten_thousand_mutated_tcs_leave_the_recording_unaffected", || {}) {
+        return;
+    }
+    let out = testkit::temp_dir!("fuzz");
+    let proto = protocol("pus-interop.toml");
+    let args = ["--pus", "udp:127.0.0.1:10027", "--bus-wait-s", "0.2", "--engine", "dem", "--until", "4"];
+    let mut sim = sim_node(&proto, out.path(), &args).stdout(Stdio::null()).spawn().unwrap();
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    let mut buf = [0u8; 65_536];
+    // Connected once the twin answers a ping.
+    let connected = (0..100).any(|i| {
+        sock.send_to(&tc(17, 1, 0x3000 + i, &[]), "127.0.0.1:10027").unwrap();
+        sock.recv_from(&mut buf).is_ok()
+    });
+    assert!(connected, "the twin never answered a ping");
+    // The ground reads while it sends, so that its own socket buffer never overflows.
+    let reader = sock.try_clone().unwrap();
+    let counting = std::thread::spawn(move || {
+        reader.set_read_timeout(Some(Duration::from_millis(1500))).unwrap();
+        let mut buf = [0u8; 65_536];
+        let mut n = 0u64;
+        while reader.recv_from(&mut buf).is_ok() {
+            n += 1;
+        }
+        n
+    });
+    let packets = fuzz_packets(10_000);
+    for (i, p) in packets.iter().enumerate() {
+        // Paced (100 per ms) so that the kernel's socket buffer never drops one unseen.
+        if i % 100 == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        sock.send_to(p, "127.0.0.1:10027").unwrap();
+    }
+    let answers = counting.join().unwrap();
+    let status = wait_timeout(&mut sim, Duration::from_secs(120), "sim_node run --pus (fuzz)");
+    assert!(status.success(), "sim_node: {status:?}");
+    let rep = report(out.path(), "pus-interop");
+    let pus = &rep["transports"]["pus"];
+    let pings = pus["received"].as_u64().unwrap() - 10_000;
+    assert!((1..=100).contains(&pings), "received {pus}");
+    assert_eq!(
+        pus["discarded"].as_u64().unwrap(),
+        packets.iter().filter(|p| p.len() < 4).count() as u64,
+        "{pus}"
+    );
+    eprintln!("{answers} TM received for 10 000 TCs; gateway {pus}");
+    assert!(answers > 5_000, "{answers} TM answered 10 000 TCs");
+
+    let out_ref = testkit::temp_dir!("fuzz-ref");
+    let st = sim_node(&proto, out_ref.path(), &["--engine", "dem", "--until", "4"])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let bus = testkit::recording::message_counts(out.path().join("pus-interop.mcap"));
+    let reference = testkit::recording::message_counts(out_ref.path().join("pus-interop.mcap"));
+    let ours: std::collections::BTreeMap<_, _> =
+        telemetry(&bus).into_iter().filter(|(t, _)| !t.ends_with("/pus/packets")).collect();
+    assert_eq!(ours, telemetry(&reference), "telemetry differs from the run without a gateway");
+}

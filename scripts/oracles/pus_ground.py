@@ -103,6 +103,7 @@ class Ground:
         self.sent = []
         self.received = []
         self.onboard_s = 0.0
+        self.tcp = isinstance(com, TcpSpacepacketsClient)
 
     def tc(self, service, subservice, app_data=b"", apid=APID):
         self.seq = (self.seq + 1) & 0x3FFF
@@ -117,6 +118,9 @@ class Ground:
         return RequestId.from_sp_header(tc.sp_header)
 
     def pump(self, timeout_s):
+        if self.tcp:
+            # Its receive() does not wait: the TCP thread fills a queue.
+            time.sleep(timeout_s)
         for raw in self.com.receive(timeout_s):
             self.file(bytes(raw))
 
@@ -215,7 +219,13 @@ def bad_packets(ground):
     raw[-1] ^= 0xFF
     out.append(("crc", ping, raw, "crc"))
     ping = ground.tc(17, 1)
-    out.append(("length", ping, bytes(ping.pack()) + b"\x00", "length"))
+    if ground.tcp:
+        # On a stream a packet is as long as its length field says: one beyond the largest TC.
+        raw = bytearray(ping.pack())
+        raw[4:6] = struct.pack(">H", 5000 - 7)
+        out.append(("length", ping, bytes(raw) + bytes(5000 - len(raw)), "length"))
+    else:
+        out.append(("length", ping, bytes(ping.pack()) + b"\x00", "length"))
     other = ground.tc(17, 1, apid=APID + 1)
     out.append(("apid", other, None, "apid"))
     out.append(("service", ground.tc(99, 1), None, "service"))
@@ -305,13 +315,23 @@ def check_time_tagged(ground, checks, delay_s):
 
 
 def client(args):
+    """tmtccmd's UDP client, or its TCP client (Space Packets back to back, found by their packet
+    IDs), connected once the twin listens."""
     if args.framing == "udp":
         com = UdpClient("pus-udp", EthAddr("127.0.0.1", args.port))
-    else:
-        ids = [PacketId(PacketType.TM, True, APID)]
+        com.open()
+        return com
+    ids = [PacketId(PacketType.TM, True, APID)]
+    t_end = time.monotonic() + args.connect_s
+    while True:
         com = TcpSpacepacketsClient("pus-tcp", ids, 0.001, EthAddr("127.0.0.1", args.port))
-    com.open()
-    return com
+        try:
+            com.open()
+            return com
+        except ConnectionRefusedError:
+            if time.monotonic() > t_end:
+                raise
+            time.sleep(0.1)
 
 
 def main():

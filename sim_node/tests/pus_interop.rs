@@ -138,6 +138,20 @@ fn tmtccmd_operates_the_twin_over_udp() {
     assert_eq!(pus["received"].as_u64().unwrap(), sent.len() as u64, "{pus}");
 }
 
+/// The same operations over TCP: tmtccmd's TCP client finds the packets in the stream by their
+/// packet IDs, the gateway by their packet lengths (docs/pus.md, "Framing").
+#[test]
+fn tmtccmd_operates_the_twin_over_tcp() {
+    if !netns::enter("tmtccmd_operates_the_twin_over_tcp", prepare) {
+        return;
+    }
+    let (summary, out) = operate("tcp:127.0.0.1:10026", &["--port", "10026", "--framing", "tcp"]);
+    assert_eq!(summary["refusals"].as_array().map(Vec::len), Some(4), "{summary}");
+    let rep = report(out.path(), "pus-interop");
+    let pus = &rep["transports"]["pus"];
+    assert_eq!(pus["received"].as_u64().unwrap(), summary["sent"].as_array().unwrap().len() as u64, "{pus}");
+}
+
 /// A run without `--pus` records no packet topic: the recordings stay what they were.
 #[test]
 fn a_run_without_a_gateway_records_no_packet_topic() {

@@ -251,10 +251,29 @@ fn read_full(stream: &mut TcpStream, buf: &mut [u8], stop: &AtomicBool) -> bool 
 
 /// Splits the stream into packets by their primary headers. A packet longer than
 /// [`MAX_TC_BYTES`] is queued cut to that length plus one byte (the gateway refuses it for its
-/// length) and the rest is skipped, so the stream stays in step.
+/// length) and the rest is skipped, so the stream stays in step. Bytes that cannot start a TC
+/// (the first byte of a version-1 TC with a secondary header is `0b0001_1xxx`: what a packet
+/// whose length field was too short leaves behind) are skipped up to the next one that can,
+/// each such run counted as one discarded packet.
 fn tcp_read(mut stream: TcpStream, inbox: &SyncSender<Vec<u8>>, counters: &LinkCounters, stop: &AtomicBool) {
     let mut header = [0u8; 6];
-    while read_full(&mut stream, &mut header, stop) {
+    loop {
+        let mut skipped = false;
+        loop {
+            if !read_full(&mut stream, &mut header[..1], stop) {
+                return;
+            }
+            if header[0] & 0xf8 == 0x18 {
+                break;
+            }
+            skipped = true;
+        }
+        if skipped {
+            counters.discarded.fetch_add(1, Ordering::Relaxed);
+        }
+        if !read_full(&mut stream, &mut header[1..], stop) {
+            return;
+        }
         let len = usize::from(u16::from_be_bytes([header[4], header[5]])) + 7;
         let kept = len.min(MAX_TC_BYTES + 1);
         let mut packet = vec![0u8; kept];

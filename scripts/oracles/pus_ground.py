@@ -104,6 +104,8 @@ class Ground:
         self.received = []
         self.onboard_s = 0.0
         self.tcp = isinstance(com, TcpSpacepacketsClient)
+        # tmtccmd's UDP receive() returns once no datagram came for this long.
+        self.poll_s = 0.01
 
     def tc(self, service, subservice, app_data=b"", apid=APID):
         self.seq = (self.seq + 1) & 0x3FFF
@@ -146,7 +148,7 @@ class Ground:
         while not done():
             if time.monotonic() > t_end:
                 return False
-            self.pump(0.01)
+            self.pump(self.poll_s)
         return True
 
     def status(self, req):

@@ -406,3 +406,127 @@ impl Gateway {
         }
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use msgs::builtin_interfaces::Time;
+    use msgs::std_msgs::Header;
+    use spacepackets::ecss::tm::PusTmReader;
+
+    use super::*;
+    use crate::pus::PusEndpoint;
+
+    fn gateway() -> Gateway {
+        let cfg = PusConfig::new("udp:127.0.0.1:1".parse::<PusEndpoint>().unwrap());
+        let mut g = Gateway::new(&cfg, &Catalogue::default());
+        g.set_ground(true);
+        g
+    }
+
+    /// A TC of the gateway's APID with sequence count `seq` and acknowledgement flags `ack`.
+    fn tc(service: u8, subtype: u8, seq: u16, ack: u8, data: &[u8]) -> Vec<u8> {
+        let len = (5 + data.len() + 1) as u16;
+        let mut p = vec![0x18, 0x64, 0xc0 | (seq >> 8) as u8, seq as u8];
+        p.extend(len.to_be_bytes());
+        p.extend([0x20 | ack, service, subtype, 0, 0]);
+        p.extend(data);
+        let crc = spacepackets::crc::CRC_CCITT_FALSE.checksum(&p);
+        p.extend(crc.to_be_bytes());
+        p
+    }
+
+    /// (service, subtype, CUC stamp, source data) of every TM since the last call.
+    fn tms(g: &mut Gateway) -> Vec<(u8, u8, Vec<u8>, Vec<u8>)> {
+        let mut raw = Vec::new();
+        g.take_tm(&mut raw);
+        raw.iter()
+            .map(|p| {
+                let tm = PusTmReader::new(p, 6).unwrap();
+                let sec = &p[7..9];
+                (sec[0], sec[1], tm.timestamp().to_vec(), tm.source_data().to_vec())
+            })
+            .collect()
+    }
+
+    fn drive_state(g: &mut Gateway, t_ns: i64, frequency_hz: f64) {
+        let s = DriveState {
+            header: Header { stamp: Time::from_nanos(t_ns), frame_id: "cell".into() },
+            frequency_hz,
+            target_frequency_hz: frequency_hz,
+            last_command_id: 4,
+            ..DriveState::default()
+        };
+        g.on_publish(TopicKey::DriveState, t_ns, &msgs::encode_cdr(&s).unwrap());
+    }
+
+    #[test]
+    fn success_reports_follow_the_ack_flags_and_failures_always_go_out() {
+        let mut g = gateway();
+        let mut into = Vec::new();
+        g.on_tc(&tc(17, 1, 1, 0b0000, &[]), &mut into);
+        let got: Vec<(u8, u8)> = tms(&mut g).iter().map(|t| (t.0, t.1)).collect();
+        assert_eq!(got, [(17, 2)], "no flags: only the ping's report");
+        g.on_tc(&tc(17, 9, 2, 0b0000, &[]), &mut into);
+        let got: Vec<(u8, u8)> = tms(&mut g).iter().map(|t| (t.0, t.1)).collect();
+        assert_eq!(got, [(1, 2), (5, 2)], "a refusal and its event, whatever the flags");
+        assert!(into.is_empty());
+    }
+
+    #[test]
+    fn a_stop_takes_the_drive_frequency_and_completes_when_the_command_takes_effect() {
+        let mut g = gateway();
+        let mut into = Vec::new();
+        let stop = [vec![0, 2], 9u32.to_be_bytes().to_vec(), 0.5f64.to_be_bytes().to_vec()].concat();
+        // No drive/state yet: nothing to take the frequency from.
+        g.on_tc(&tc(8, 1, 1, 0b1111, &stop), &mut into);
+        let t = tms(&mut g);
+        assert_eq!((t[1].0, t[1].1, u16::from_be_bytes([t[1].3[4], t[1].3[5]])), (1, 4, codes::FREQUENCY));
+        drive_state(&mut g, 1_000_000, 12.5);
+        g.on_tc(&tc(8, 1, 2, 0b1111, &stop), &mut into);
+        let Some(Incoming::Request { cdr, token, service, .. }) = into.pop() else { panic!("no request") };
+        assert_eq!(service, "/spacegrains/drive/set");
+        let req: SetDriveRequest = msgs::decode_cdr(&cdr).unwrap();
+        assert_eq!(
+            (req.id, req.piston, req.amplitude_m, req.frequency_hz, req.ramp_s),
+            (9, 2, 0.0, 12.5, 0.5)
+        );
+        // Effective at 0.25 s (behind a ramp): start now, completion then.
+        let resp = SetDriveResponse {
+            id: 9,
+            accepted: true,
+            reason: String::new(),
+            effective_time: Time::from_nanos(250_000_000),
+        };
+        let _ = tms(&mut g);
+        g.on_response(token, &resp).unwrap();
+        let got: Vec<(u8, u8)> = tms(&mut g).iter().map(|t| (t.0, t.1)).collect();
+        assert_eq!(got, [(1, 3)]);
+        g.on_publish(TopicKey::Clock, 249_000_000, &[]);
+        assert!(tms(&mut g).is_empty());
+        g.on_publish(TopicKey::Clock, 250_000_000, &[]);
+        let done = tms(&mut g);
+        assert_eq!((done[0].0, done[0].1, &done[0].2[..4]), (1, 7, &[0, 0, 0, 0][..]));
+        assert_eq!(u16::from_be_bytes([done[0].2[4], done[0].2[5]]), 0x4000, "0.25 s in 2^-16 s");
+    }
+
+    #[test]
+    fn housekeeping_is_due_on_multiples_of_its_interval_and_a_tc_changes_it() {
+        let mut g = gateway();
+        let mut into = Vec::new();
+        let reports = |g: &mut Gateway, t_ms: i64| {
+            drive_state(g, t_ms * 1_000_000, 10.0);
+            g.advance(t_ms * 1_000_000 + 1);
+            g.housekeeping();
+            tms(g).iter().filter(|t| (t.0, t.1) == (3, 25)).count()
+        };
+        // Only SID 1 has its topic here; 100 ms by default.
+        let first: Vec<usize> = (0..=250).step_by(10).map(|t| reports(&mut g, t)).collect();
+        assert_eq!(first.iter().sum::<usize>(), 3, "{first:?}");
+        let data = [vec![1u8], 1u16.to_be_bytes().to_vec(), 20u32.to_be_bytes().to_vec()].concat();
+        g.on_tc(&tc(3, 31, 1, 0b1111, &data), &mut into);
+        let _ = tms(&mut g);
+        let later: usize = (260..=460).step_by(10).map(|t| reports(&mut g, t)).sum();
+        assert_eq!(later, 11, "every 20 ms from 260 to 460 ms");
+    }
+}

@@ -613,6 +613,10 @@ impl BusSink {
 
     fn publish(&mut self, key_topic: &str, stamp_ns: i64, cdr: &[u8]) -> Result<bool, ReplayError> {
         let Some(spec) = self.catalogue.find(key_topic) else { return Ok(false) };
+        // The PUS gateway's raw packets went to the ground on their own link: no bus topic.
+        if spec.direction == msgs::catalogue::Direction::Recorded {
+            return Ok(false);
+        }
         for t in self.transports.iter_mut() {
             t.publish(spec, stamp_ns, cdr)?;
         }

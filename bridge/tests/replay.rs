@@ -378,3 +378,36 @@ fn a_copy_of_65535_channels_is_an_error_naming_the_limit_not_a_panic() {
     assert_eq!(report.messages, 1);
     assert_eq!(copy.messages, 1);
 }
+
+/// A rehearsal's ground traffic (`<ns>/pus/packets`, recorded only) replays into a copy but not
+/// onto the bus: it went to the ground on its own link.
+#[test]
+fn the_pus_gateways_packets_are_not_replayed_onto_the_bus() {
+    let path = temp_path("pus-packets.mcap");
+    let mut rec =
+        McapRecorder::create(&path, RecorderOptions { sync_on_finish: false, ..Default::default() }).unwrap();
+    let cat = Catalogue::default();
+    let clock = add(&mut rec, cat.get(TopicKey::Clock).unwrap());
+    let packets = add(&mut rec, cat.get(TopicKey::PusPackets).unwrap());
+    for ms in 0..10u64 {
+        let t = ms * 1_000_000;
+        let c = msgs::rosgraph_msgs::Clock { clock: msgs::builtin_interfaces::Time::from_nanos(t as i64) };
+        rec.write(clock, t, t, &msgs::encode_cdr(&c).unwrap()).unwrap();
+        let p = msgs::spacegrains_msgs::SpacePacket {
+            direction: 1,
+            data: vec![0x08, 0x64],
+            ..Default::default()
+        };
+        rec.write(packets, t, t, &msgs::encode_cdr(&p).unwrap()).unwrap();
+    }
+    rec.finish().unwrap();
+    let bytes = replay::load(&path).unwrap();
+    let log: Log = Arc::default();
+    let mut bus = BusSink::new(vec![Box::new(MemoryTransport { log: log.clone() })], Catalogue::default());
+    replay::replay(&path, &bytes, &ReplayOptions::default(), &mut [&mut bus]).unwrap();
+    let log = log.lock().unwrap();
+    assert_eq!(log.len(), 10, "only /clock on the bus");
+    assert!(log.iter().all(|(_, topic, _, _)| topic == "/clock"));
+    assert_eq!(bus.not_on_bus.get("/spacegrains/pus/packets"), Some(&10));
+    let _ = std::fs::remove_file(path);
+}

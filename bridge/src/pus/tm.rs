@@ -92,6 +92,10 @@ mod tests {
         assert_eq!(u16::from_be_bytes([b[2], b[3]]) & 0x3fff, 1);
         assert_eq!(&rb.source_data()[4..6], &[0x01, 0x02]);
         assert!(std::str::from_utf8(&rb.source_data()[6..]).unwrap().starts_with("amplitude_m"));
+        // Stamps count from the mission epoch: 1 s after the Unix epoch here.
+        let mut late = TmWriter::new(0x64, 1_000_000_000);
+        let e = late.success(7, req, 2_500_000_000);
+        assert_eq!(PusTmReader::new(&e, 6).unwrap().timestamp(), [0, 0, 0, 1, 0x80, 0]);
         let long = "é".repeat(MAX_REASON_BYTES);
         let c = w.failure(2, req, 1, &long, 0);
         let rc = PusTmReader::new(&c, 6).unwrap();

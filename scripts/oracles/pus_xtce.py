@@ -47,10 +47,12 @@ def read_recording(path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    topics = [f"{NS}/{t}" for t in ["drive/state", "gravity", "science", "protocol/events", "drive/ack", "pus/packets"]]
+    topics += [f"{NS}/piston/{p}/state" for p in ["bottom", "top"]] + [f"{NS}/wall/{w}/force" for w in WALLS]
     by_topic = defaultdict(list)
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
             by_topic[channel.topic].append((message.log_time, decoded))
     down = [bytes(m.data) for (_, m) in by_topic[f"{NS}/pus/packets"] if m.direction == 1]
     return by_topic, down

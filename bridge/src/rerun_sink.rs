@@ -355,7 +355,7 @@ impl RerunLogger {
             TopicKey::ProtocolEvents => self.log_protocol_event(cdr),
             TopicKey::Diagnostics => self.log_diagnostics(cdr),
             // No view: the clock is the timeline itself; full-rate sample batches, impacts and
-            // camera calibration stay in the recording.
+            // camera calibration stay in the recording, as do the PUS gateway's raw packets.
             TopicKey::Clock
             | TopicKey::PistonAccelSamples(_)
             | TopicKey::WallForceSamples(_)

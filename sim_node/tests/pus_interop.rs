@@ -261,8 +261,9 @@ fn ten_thousand_mutated_tcs_leave_the_recording_unaffected() {
     });
     let packets = fuzz_packets(10_000);
     for (i, p) in packets.iter().enumerate() {
-        // Paced (100 per ms) so that the kernel's socket buffer never drops one unseen.
-        if i % 100 == 0 {
+        // Paced (10 per ms, 1 s in all) so that the kernel's socket buffer (about 200 small
+        // datagrams) never drops one unseen, even when the twin's reader waits 20 ms for a core.
+        if i % 10 == 0 {
             std::thread::sleep(Duration::from_millis(1));
         }
         sock.send_to(p, "127.0.0.1:10027").unwrap();

@@ -345,7 +345,7 @@ pub struct RawPacket {
 
 /// A network transport of the twin. See the module documentation for the rules.
 pub trait Transport: Send {
-    /// Short name, `"dds"` or `"zenoh"`.
+    /// Short name, `"dds"`, `"zenoh"` or `"pus"`.
     fn name(&self) -> &'static str;
 
     /// Offers one message of `topic` with header stamp / source time `stamp_ns` (simulated

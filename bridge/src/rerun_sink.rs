@@ -355,13 +355,14 @@ impl RerunLogger {
             TopicKey::ProtocolEvents => self.log_protocol_event(cdr),
             TopicKey::Diagnostics => self.log_diagnostics(cdr),
             // No view: the clock is the timeline itself; full-rate sample batches, impacts and
-            // camera calibration stay in the recording.
+            // camera calibration stay in the recording, as do the PUS gateway's raw packets.
             TopicKey::Clock
             | TopicKey::PistonAccelSamples(_)
             | TopicKey::WallForceSamples(_)
             | TopicKey::WallImpacts(_)
             | TopicKey::CameraInfo(_)
-            | TopicKey::DriveSet => Ok(false),
+            | TopicKey::DriveSet
+            | TopicKey::PusPackets => Ok(false),
         }
     }
 

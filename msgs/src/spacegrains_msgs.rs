@@ -234,6 +234,14 @@ impl ProtocolEvent {
     pub const CHECK_PASSED: u8 = 2;
     /// `kind`: a check failed.
     pub const CHECK_FAILED: u8 = 3;
+    /// `kind`: an operator prompt of the timeline.
+    pub const PROMPT: u8 = 4;
+    /// `kind`: a `wait_until` step timed out and the timeline went on.
+    pub const WAIT_TIMED_OUT: u8 = 5;
+    /// `kind`: a fault of the protocol began.
+    pub const FAULT_STARTED: u8 = 6;
+    /// `kind`: a fault of the protocol ended.
+    pub const FAULT_ENDED: u8 = 7;
 }
 
 /// `spacegrains_msgs/srv/SetDrive_Request`: the request of the SetDrive service (the fields

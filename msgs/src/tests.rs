@@ -672,6 +672,10 @@ fn rust_constants_match_their_msg_definitions() {
     check(pe, "STEP_ENDED", ProtocolEvent::STEP_ENDED);
     check(pe, "CHECK_PASSED", ProtocolEvent::CHECK_PASSED);
     check(pe, "CHECK_FAILED", ProtocolEvent::CHECK_FAILED);
+    check(pe, "PROMPT", ProtocolEvent::PROMPT);
+    check(pe, "WAIT_TIMED_OUT", ProtocolEvent::WAIT_TIMED_OUT);
+    check(pe, "FAULT_STARTED", ProtocolEvent::FAULT_STARTED);
+    check(pe, "FAULT_ENDED", ProtocolEvent::FAULT_ENDED);
     let ds = diagnostic_msgs::DiagnosticStatus::ROS_NAME;
     check(ds, "OK", diagnostic_msgs::DiagnosticStatus::OK);
     check(ds, "STALE", diagnostic_msgs::DiagnosticStatus::STALE);

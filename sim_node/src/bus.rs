@@ -19,6 +19,10 @@ use msgs::catalogue::{Catalogue, TopicKey};
 use msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use msgs::spacegrains_msgs::{DriveCommand as WireCommand, SetDriveRequest, SetDriveResponse};
 
+pub mod link;
+
+pub use link::{Link, LinkFault, LinkFaultKind};
+
 use crate::instrument::drive::{CommandAck, DriveCommand, PistonSel};
 use crate::instrument::{Instrument, Output, OutputSink};
 use crate::record::{encode, ros_time, McapSink, ProtocolEventOut};
@@ -113,6 +117,11 @@ pub struct Fanout {
     /// Pacing figures added to `/diagnostics` when set.
     pacing: Option<(Pace, PacingState)>,
     commands: CommandCounts,
+    /// The link to the ground (its faults hold or drop what the bus carries).
+    link: Link,
+    /// The protocol's faults as `/diagnostics` reports them, when it has any: (name, what,
+    /// active now).
+    faults: Option<Vec<(String, String, bool)>>,
 }
 
 /// Commands the node took from the bus.
@@ -147,7 +156,26 @@ impl Fanout {
             catalogue,
             pacing: None,
             commands: CommandCounts::default(),
+            link: Link::default(),
+            faults: None,
         }
+    }
+
+    /// Sets the link's faults (`loss_of_signal`, `bus_delay`): from then on the bus carries
+    /// what such a link would; the recording is not affected.
+    pub fn set_link(&mut self, link: Link) {
+        self.link = link;
+    }
+
+    /// The link (its counters).
+    pub fn link(&self) -> &Link {
+        &self.link
+    }
+
+    /// Sets the protocol's faults that `/diagnostics` reports in a status of their own,
+    /// `spacegrains: faults` (`None`: no such status, as for a protocol without faults).
+    pub fn set_faults(&mut self, faults: Option<Vec<(String, String, bool)>>) {
+        self.faults = faults;
     }
 
     /// The recording.
@@ -175,26 +203,41 @@ impl Fanout {
         !self.transports.is_empty()
     }
 
-    /// Writes one encoded message to the recording and offers it to every transport.
+    /// Writes one encoded message to the recording and offers it to every transport, through
+    /// the link (which may hold or drop it).
     pub fn send(&mut self, key: TopicKey, t_s: f64, cdr: &[u8]) -> Result<()> {
         self.mcap.write_key(key, t_s, cdr)?;
         if self.transports.is_empty() {
             return Ok(());
         }
-        let Some(spec) = self.catalogue.get(key) else { return Ok(()) };
-        let stamp_ns = (t_s * 1e9).round() as i64;
+        if self.link.is_plain() {
+            self.publish(key, t_s, cdr);
+            return Ok(());
+        }
+        for h in self.link.due(t_s) {
+            self.publish(h.key, h.t_s, &h.cdr);
+        }
+        if self.link.route(key, t_s, cdr) == link::Route::Now {
+            self.publish(key, t_s, cdr);
+        }
+        Ok(())
+    }
+
+    /// Hands one message to every transport.
+    fn publish(&mut self, key: TopicKey, t_s: f64, cdr: &[u8]) {
+        let Some(spec) = self.catalogue.get(key) else { return };
+        let stamp_ns = self.mcap.epoch().stamp_ns(t_s);
         for a in &mut self.transports {
             if let Err(e) = a.transport.publish(spec, stamp_ns, cdr) {
                 a.errors += 1;
                 a.last_error = Some(e.to_string());
             }
         }
-        Ok(())
     }
 
     /// Writes a protocol event (recording and bus).
     pub fn protocol_event(&mut self, ev: &ProtocolEventOut) -> Result<()> {
-        let bytes = crate::record::encode_protocol_event(ev)?;
+        let bytes = crate::record::encode_protocol_event(self.mcap.epoch(), ev)?;
         self.send(TopicKey::ProtocolEvents, ev.t_s, &bytes)
     }
 
@@ -206,6 +249,10 @@ impl Fanout {
     /// Flushes and closes every transport (each waits at most `timeout`); returns the final
     /// counters as JSON for the run report, and the first error.
     pub fn shutdown(&mut self, timeout: Duration) -> (BTreeMap<String, serde_json::Value>, Option<String>) {
+        // What the link still holds goes out as the link returns, before the transports close.
+        for h in self.link.due(f64::INFINITY) {
+            self.publish(h.key, h.t_s, &h.cdr);
+        }
         let mut report = BTreeMap::new();
         let mut first_error = None;
         for a in &mut self.transports {
@@ -234,9 +281,50 @@ impl Fanout {
         (report, first_error)
     }
 
-    fn diagnostics_with_pacing(&self, cdr: &[u8]) -> Result<Vec<u8>> {
-        let Some((pace, st)) = self.pacing else { return Ok(cdr.to_vec()) };
+    /// `/diagnostics` with the faults' status (when the protocol has faults) and the pacing
+    /// status (when paced or on a bus) after the engine's.
+    fn diagnostics_with_extras(&self, cdr: &[u8]) -> Result<Vec<u8>> {
+        if self.pacing.is_none() && self.faults.is_none() {
+            return Ok(cdr.to_vec());
+        }
         let mut arr: DiagnosticArray = msgs::decode_cdr(cdr)?;
+        if let Some(faults) = &self.faults {
+            arr.status.push(self.faults_status(faults));
+        }
+        if let Some((pace, st)) = self.pacing {
+            arr.status.push(self.pacing_status(pace, st));
+        }
+        Ok(msgs::encode_cdr(&arr)?)
+    }
+
+    /// The status `spacegrains: faults`: WARN while a fault is injected; one key per fault
+    /// (`active` or `inactive`, with its kind and target), and the link's counters.
+    fn faults_status(&self, faults: &[(String, String, bool)]) -> DiagnosticStatus {
+        let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
+        let active: Vec<&str> = faults.iter().filter(|f| f.2).map(|f| f.0.as_str()).collect();
+        let mut values = vec![kv("active", active.len().to_string())];
+        for (name, what, on) in faults {
+            values.push(kv(
+                &format!("fault.{name}"),
+                format!("{} ({what})", if *on { "active" } else { "inactive" }),
+            ));
+        }
+        values.push(kv("link.dropped", self.link.dropped.to_string()));
+        values.push(kv("link.held", self.link.held_now().to_string()));
+        DiagnosticStatus {
+            level: u8::from(!active.is_empty()),
+            name: "spacegrains: faults".into(),
+            message: if active.is_empty() {
+                "no fault injected".into()
+            } else {
+                format!("injected: {}", active.join(", "))
+            },
+            hardware_id: "sim_node".into(),
+            values,
+        }
+    }
+
+    fn pacing_status(&self, pace: Pace, st: PacingState) -> DiagnosticStatus {
         let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
         let mut values = vec![
             kv("pace", pace.name().into()),
@@ -266,25 +354,22 @@ impl Fanout {
             (false, true) => format!("{dropped} messages dropped by transports"),
             _ => "OK".into(),
         };
-        let header_stamp = arr.header.stamp;
-        arr.status.push(DiagnosticStatus {
+        DiagnosticStatus {
             level,
             name: "spacegrains: pacing and bus".into(),
             message,
             hardware_id: "sim_node".into(),
             values,
-        });
-        arr.header.stamp = header_stamp;
-        Ok(msgs::encode_cdr(&arr)?)
+        }
     }
 }
 
 impl OutputSink for Fanout {
     fn output(&mut self, out: Output) -> Result<()> {
         let is_diag = matches!(out, Output::Diagnostics { .. });
-        for (key, t_s, bytes) in encode(&out)? {
+        for (key, t_s, bytes) in encode(&out, self.mcap.epoch())? {
             if is_diag {
-                let bytes = self.diagnostics_with_pacing(&bytes)?;
+                let bytes = self.diagnostics_with_extras(&bytes)?;
                 self.send(key, t_s, &bytes)?;
             } else {
                 self.send(key, t_s, &bytes)?;
@@ -385,7 +470,7 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
                         id: ack.id,
                         accepted: ack.accepted,
                         reason: ack.reason.clone(),
-                        effective_time: ros_time(ack.effective_t_s),
+                        effective_time: ros_time(fan.mcap.epoch(), ack.effective_t_s),
                     };
                     let bytes = msgs::encode_cdr(&resp)?;
                     fan.transports[i]

@@ -7,6 +7,7 @@
 //!   cameras, gravity profiles, science telemetry.
 //! * [`protocol`]: experiment protocols (TOML), checked, with their drive schedule.
 //! * [`run`]: the protocol run's command path (a protocol's own commands, refusals).
+//! * [`mission`]: mission time, the UTC epoch of simulated t = 0 (`--epoch`).
 //! * [`record`]: the MCAP recording and the run report.
 //! * [`bus`]: the node on a ROS 2 bus: outputs fanned out to MCAP and transports, drive
 //!   commands from the bus, real-time pacing.
@@ -20,6 +21,7 @@
 
 pub mod bus;
 pub mod instrument;
+pub mod mission;
 pub mod protocol;
 pub mod record;
 pub mod run;

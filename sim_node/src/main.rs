@@ -13,10 +13,11 @@ use granular::{EngineKind, Fidelity};
 use indicatif::{ProgressBar, ProgressStyle};
 use msgs::catalogue::Catalogue;
 use sim_node::bus::{CommandCounts, Fanout, Pace, PacingState};
+use sim_node::mission::MissionEpoch;
 use sim_node::protocol::{CheckOutcome, Protocol};
 use sim_node::record::{McapSink, RunReport};
 use sim_node::run::{
-    check_events, describe_command, execute, run_report, Estimate, Machine, RunMonitor, RunOptions,
+    check_events, describe_timeline, execute, run_report, Estimate, Machine, RunMonitor, RunOptions,
     RunOutcome, RunPlan,
 };
 
@@ -98,6 +99,11 @@ struct RunCli {
     /// always checked).
     #[arg(long)]
     long_run: bool,
+    /// Mission epoch: the UTC time of simulated t = 0 (e.g. 2027-03-14T09:30:00Z); header
+    /// stamps, /clock and the MCAP log times are this plus simulated time. Overrides the
+    /// protocol's `epoch`; default: the protocol's, else 1970-01-01T00:00:00Z.
+    #[arg(long, value_name = "UTC", value_parser = MissionEpoch::parse)]
+    epoch: Option<MissionEpoch>,
 }
 
 /// The bus options of `run` (docs/ICD.md "DDS", "Commands and pacing").
@@ -277,8 +283,11 @@ fn check(path: &Path, out: &Path, long_run: bool) -> Result<()> {
     let p = &plan.protocol;
     println!("{}: ok ({}, {:.3} s simulated)", path.display(), p.name(), p.duration_s());
     println!("  needs {}", estimate.summary());
-    for c in &p.schedule().commands {
-        println!("  {}", describe_command(c));
+    if let Some(e) = p.epoch() {
+        println!("  mission epoch {e} (simulated t = 0)");
+    }
+    for line in describe_timeline(&plan.schedule) {
+        println!("  {line}");
     }
     Ok(())
 }
@@ -306,6 +315,7 @@ fn run(args: &RunCli) -> Result<i32> {
         pace: bus.pace,
         on_bus: bus.ros2 || bus.zenoh.is_some(),
         until_s: args.until,
+        epoch: args.epoch,
     };
     let plan = RunPlan::new(Protocol::load(&args.protocol)?, &options)?;
     let estimate = fits_the_machine(&plan, &args.out, args.long_run)?;
@@ -357,6 +367,7 @@ fn open_outputs(plan: &RunPlan, args: &RunCli) -> Result<(Fanout, PathBuf)> {
     for tap in rerun_tap::open(&args.rerun, &catalogue)? {
         mcap.add_tap(tap);
     }
+    mcap.set_epoch(plan.mission_epoch);
     let mut sink = Fanout::new(mcap, transports, catalogue);
     sink.recording_mut().metadata("spacegrains", plan.metadata(&args.protocol.display().to_string()))?;
     Ok((sink, mcap_path))
@@ -484,6 +495,9 @@ fn print_summary(
         report.fidelity,
         report.seed
     );
+    if let Some(e) = &report.mission_epoch {
+        println!("epoch      {e} (mission time = epoch + simulated time)");
+    }
     println!("wall time  {:.1} s (real-time factor {:.2e})", report.wall_s, report.real_time_factor);
     println!("regime     {} at the end", report.final_regime);
     for o in outcomes {

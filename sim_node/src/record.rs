@@ -24,15 +24,17 @@ use crate::instrument::camera::{CameraIntrinsics, CameraView, Frame};
 use crate::instrument::drive::CommandAck as DriveAck;
 use crate::instrument::science::ScienceSample;
 use crate::instrument::{Output, OutputSink, Piston, PistonDriveState, SampleSource};
+use crate::mission::MissionEpoch;
 use granular::{ImpactEvent, WallId};
 
-/// Simulated time (s) → ROS time.
-pub fn ros_time(t_s: f64) -> Time {
-    Time::from_nanos((t_s * 1e9).round() as i64)
+/// Simulated time (s) → ROS time, at mission epoch `epoch` (the Unix epoch: simulated time
+/// itself).
+pub fn ros_time(epoch: MissionEpoch, t_s: f64) -> Time {
+    Time::from_nanos(epoch.stamp_ns(t_s))
 }
 
-fn header(t_s: f64, frame: &str) -> Header {
-    Header { stamp: ros_time(t_s), frame_id: frame.to_string() }
+fn header(e: MissionEpoch, t_s: f64, frame: &str) -> Header {
+    Header { stamp: ros_time(e, t_s), frame_id: frame.to_string() }
 }
 
 fn mvec(v: &Vector3<f64>) -> MVec {
@@ -80,28 +82,41 @@ pub const GRAIN_FIELDS: [&str; 5] = ["x", "y", "z", "radius", "vz"];
 /// One encoded message: (topic key, log time (s), CDR bytes).
 type Encoded = (TopicKey, f64, Vec<u8>);
 
-/// Encodes each instrument output as (topic key, log time, CDR bytes).
-pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
+/// Encodes each instrument output as (topic key, log time, CDR bytes), its stamps in mission
+/// time at `e` (the log time stays simulated time: the recorder adds the epoch).
+pub fn encode(out: &Output, e: MissionEpoch) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
     Ok(match out {
-        Output::Clock { t_s } => vec![encode_clock(*t_s)?],
-        Output::Grains { t_s, points } => vec![encode_grains(*t_s, points)?],
-        Output::Accel { piston: p, t_s, a_mps2 } => vec![encode_accel(*p, *t_s, *a_mps2)?],
+        Output::Clock { t_s } => vec![encode_clock(e, *t_s)?],
+        Output::Grains { t_s, points } => vec![encode_grains(e, *t_s, points)?],
+        Output::Accel { piston: p, t_s, a_mps2 } => vec![encode_accel(e, *p, *t_s, *a_mps2)?],
         Output::Samples { source, t_s, first_t_s, rate_hz, samples } => {
-            encode_samples(*source, *t_s, *first_t_s, *rate_hz, samples)?.into_iter().collect()
+            encode_samples(e, *source, *t_s, *first_t_s, *rate_hz, samples)?.into_iter().collect()
         }
         Output::PistonState { piston: p, t_s, z_m, v_mps, a_cmd_mps2, grain_force_n, injected_power_w } => {
-            vec![encode_piston_state(*p, *t_s, *z_m, *v_mps, *a_cmd_mps2, *grain_force_n, *injected_power_w)?]
+            vec![encode_piston_state(
+                e,
+                *p,
+                *t_s,
+                *z_m,
+                *v_mps,
+                *a_cmd_mps2,
+                *grain_force_n,
+                *injected_power_w,
+            )?]
         }
         Output::WallForce { wall: w, t_s, force_n } => {
-            encode_wall_force(*w, *t_s, force_n)?.into_iter().collect()
+            encode_wall_force(e, *w, *t_s, force_n)?.into_iter().collect()
         }
-        Output::Impacts { wall: w, t_s, impacts } => encode_impacts(*w, *t_s, impacts)?.into_iter().collect(),
+        Output::Impacts { wall: w, t_s, impacts } => {
+            encode_impacts(e, *w, *t_s, impacts)?.into_iter().collect()
+        }
         Output::CameraFrame { view, t_s, frame, intrinsics } => {
-            encode_camera_frame(*view, *t_s, frame, intrinsics)?
+            encode_camera_frame(e, *view, *t_s, frame, intrinsics)?
         }
-        Output::Gravity { t_s, accel_mps2 } => vec![encode_gravity(*t_s, accel_mps2)?],
+        Output::Gravity { t_s, accel_mps2 } => vec![encode_gravity(e, *t_s, accel_mps2)?],
         Output::DriveState { t_s, frequency_hz, target_frequency_hz, bottom, top, last_command_id } => {
             vec![encode_drive_state(
+                e,
                 *t_s,
                 *frequency_hz,
                 *target_frequency_hz,
@@ -110,10 +125,10 @@ pub fn encode(out: &Output) -> Result<Vec<(TopicKey, f64, Vec<u8>)>> {
                 *last_command_id,
             )?]
         }
-        Output::Ack(a) => vec![encode_ack(a)?],
-        Output::Science(s) => vec![encode_science(s)?],
+        Output::Ack(a) => vec![encode_ack(e, a)?],
+        Output::Science(s) => vec![encode_science(e, s)?],
         Output::Diagnostics { t_s, steps, max_speed_mps, impacts_dropped } => {
-            vec![encode_diagnostics(*t_s, *steps, *max_speed_mps, *impacts_dropped)?]
+            vec![encode_diagnostics(e, *t_s, *steps, *max_speed_mps, *impacts_dropped)?]
         }
     })
 }
@@ -124,21 +139,24 @@ fn message<M: Serialize>(key: TopicKey, t_s: f64, msg: &M) -> Result<Encoded> {
 }
 
 /// `/clock` (rosgraph_msgs/Clock) at simulated time `t_s`.
-fn encode_clock(t_s: f64) -> Result<Encoded> {
-    message(TopicKey::Clock, t_s, &Clock { clock: ros_time(t_s) })
+fn encode_clock(e: MissionEpoch, t_s: f64) -> Result<Encoded> {
+    message(TopicKey::Clock, t_s, &Clock { clock: ros_time(e, t_s) })
 }
 
 /// `cell/grains` (PointCloud2 with the [`GRAIN_FIELDS`]).
-fn encode_grains(t_s: f64, points: &[[f32; 5]]) -> Result<Encoded> {
-    let cloud =
-        PointCloud2::from_f32_points(header(t_s, "cell"), &GRAIN_FIELDS, points.iter().map(|p| p.to_vec()));
+fn encode_grains(e: MissionEpoch, t_s: f64, points: &[[f32; 5]]) -> Result<Encoded> {
+    let cloud = PointCloud2::from_f32_points(
+        header(e, t_s, "cell"),
+        &GRAIN_FIELDS,
+        points.iter().map(|p| p.to_vec()),
+    );
     message(TopicKey::CellGrains, t_s, &cloud)
 }
 
 /// A piston's decimated accelerometer reading (sensor_msgs/Imu, z only, no orientation).
-fn encode_accel(p: Piston, t_s: f64, a_mps2: f64) -> Result<Encoded> {
+fn encode_accel(e: MissionEpoch, p: Piston, t_s: f64, a_mps2: f64) -> Result<Encoded> {
     let mut imu = Imu {
-        header: header(t_s, &format!("piston_{}", p.name())),
+        header: header(e, t_s, &format!("piston_{}", p.name())),
         orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
         linear_acceleration: MVec { x: 0.0, y: 0.0, z: a_mps2 },
         ..Default::default()
@@ -150,6 +168,7 @@ fn encode_accel(p: Piston, t_s: f64, a_mps2: f64) -> Result<Encoded> {
 
 /// A batch of full-rate samples (SampleBatch); `None` for a wall without a sensor topic.
 fn encode_samples(
+    e: MissionEpoch,
     source: SampleSource,
     t_s: f64,
     first_t_s: f64,
@@ -171,9 +190,9 @@ fn encode_samples(
         },
     };
     let msg = SampleBatch {
-        header: header(t_s, &frame),
+        header: header(e, t_s, &frame),
         sample_rate_hz: rate_hz,
-        first_sample_time: ros_time(first_t_s),
+        first_sample_time: ros_time(e, first_t_s),
         quantity: quantity.into(),
         unit: unit.into(),
         samples: samples.to_vec(),
@@ -183,6 +202,7 @@ fn encode_samples(
 
 /// A piston's kinematics and the grains' action on it (PistonState).
 fn encode_piston_state(
+    e: MissionEpoch,
     p: Piston,
     t_s: f64,
     z_m: f64,
@@ -192,7 +212,7 @@ fn encode_piston_state(
     injected_power_w: f64,
 ) -> Result<Encoded> {
     let msg = PistonState {
-        header: header(t_s, "cell"),
+        header: header(e, t_s, "cell"),
         position_m: z_m,
         velocity_m_s: v_mps,
         commanded_acceleration_m_s2: a_cmd_mps2,
@@ -203,30 +223,35 @@ fn encode_piston_state(
 }
 
 /// A wall's mean force (WrenchStamped); `None` for a wall without a sensor topic.
-fn encode_wall_force(w: WallId, t_s: f64, force_n: &Vector3<f64>) -> Result<Option<Encoded>> {
+fn encode_wall_force(
+    e: MissionEpoch,
+    w: WallId,
+    t_s: f64,
+    force_n: &Vector3<f64>,
+) -> Result<Option<Encoded>> {
     let Some(mw) = wall(w) else { return Ok(None) };
     let msg = WrenchStamped {
-        header: header(t_s, "cell"),
+        header: header(e, t_s, "cell"),
         wrench: Wrench { force: mvec(force_n), torque: MVec::default() },
     };
     message(TopicKey::WallForce(mw), t_s, &msg).map(Some)
 }
 
 /// A wall's completed impacts (ImpactArray); `None` for a wall without a sensor topic.
-fn encode_impacts(w: WallId, t_s: f64, impacts: &[ImpactEvent]) -> Result<Option<Encoded>> {
+fn encode_impacts(e: MissionEpoch, w: WallId, t_s: f64, impacts: &[ImpactEvent]) -> Result<Option<Encoded>> {
     let Some(mw) = wall(w) else { return Ok(None) };
     let msg = ImpactArray {
-        header: header(t_s, "cell"),
+        header: header(e, t_s, "cell"),
         impacts: impacts
             .iter()
-            .map(|e| Impact {
-                time: ros_time(e.t_start_s),
+            .map(|i| Impact {
+                time: ros_time(e, i.t_start_s),
                 wall: mw.impact_code(),
-                grain_id: e.grain,
-                point: Point { x: e.point_m.x, y: e.point_m.y, z: e.point_m.z },
-                impulse_n_s: e.impulse_normal_n_s,
-                peak_force_n: e.peak_force_n,
-                normal_speed_m_s: e.normal_speed_mps,
+                grain_id: i.grain,
+                point: Point { x: i.point_m.x, y: i.point_m.y, z: i.point_m.z },
+                impulse_n_s: i.impulse_normal_n_s,
+                peak_force_n: i.peak_force_n,
+                normal_speed_m_s: i.normal_speed_mps,
             })
             .collect(),
     };
@@ -235,6 +260,7 @@ fn encode_impacts(w: WallId, t_s: f64, impacts: &[ImpactEvent]) -> Result<Option
 
 /// A camera frame: its Image, then its CameraInfo.
 fn encode_camera_frame(
+    e: MissionEpoch,
     view: CameraView,
     t_s: f64,
     frame: &Frame,
@@ -246,7 +272,7 @@ fn encode_camera_frame(
     };
     let frame_id = format!("camera_{}", cam.as_str());
     let img = Image {
-        header: header(t_s, &frame_id),
+        header: header(e, t_s, &frame_id),
         height: frame.height,
         width: frame.width,
         encoding: "mono8".into(),
@@ -255,7 +281,7 @@ fn encode_camera_frame(
         data: frame.data.clone(),
     };
     let info = CameraInfo {
-        header: header(t_s, &frame_id),
+        header: header(e, t_s, &frame_id),
         height: intrinsics.height,
         width: intrinsics.width,
         distortion_model: intrinsics.distortion_model.into(),
@@ -269,9 +295,9 @@ fn encode_camera_frame(
 }
 
 /// The residual acceleration of the cell (AccelStamped).
-fn encode_gravity(t_s: f64, accel_mps2: &Vector3<f64>) -> Result<Encoded> {
+fn encode_gravity(e: MissionEpoch, t_s: f64, accel_mps2: &Vector3<f64>) -> Result<Encoded> {
     let msg = AccelStamped {
-        header: header(t_s, "cell"),
+        header: header(e, t_s, "cell"),
         accel: Accel { linear: mvec(accel_mps2), angular: MVec::default() },
     };
     message(TopicKey::Gravity, t_s, &msg)
@@ -279,6 +305,7 @@ fn encode_gravity(t_s: f64, accel_mps2: &Vector3<f64>) -> Result<Encoded> {
 
 /// The drive's state (DriveState): common frequency and both pistons.
 fn encode_drive_state(
+    e: MissionEpoch,
     t_s: f64,
     frequency_hz: f64,
     target_frequency_hz: f64,
@@ -287,7 +314,7 @@ fn encode_drive_state(
     last_command_id: u32,
 ) -> Result<Encoded> {
     let msg = DriveState {
-        header: header(t_s, "cell"),
+        header: header(e, t_s, "cell"),
         frequency_hz,
         target_frequency_hz,
         bottom_amplitude_m: bottom.amplitude_m,
@@ -305,21 +332,21 @@ fn encode_drive_state(
 
 /// A command's acknowledgement (CommandAck), logged when the command was received (its
 /// effective time is a field): a recording stays in time order whatever a sender asks for.
-fn encode_ack(a: &DriveAck) -> Result<Encoded> {
+fn encode_ack(e: MissionEpoch, a: &DriveAck) -> Result<Encoded> {
     let msg = CommandAck {
         id: a.id,
         accepted: a.accepted,
         reason: a.reason.clone(),
-        effective_time: ros_time(a.effective_t_s),
+        effective_time: ros_time(e, a.effective_t_s),
     };
     message(TopicKey::DriveAck, a.received_t_s, &msg)
 }
 
 /// Science telemetry (ScienceTelemetry): KS statistics, regime, cluster, compartments.
-fn encode_science(s: &ScienceSample) -> Result<Encoded> {
+fn encode_science(e: MissionEpoch, s: &ScienceSample) -> Result<Encoded> {
     let regime = s.regime.map_or(ScienceTelemetry::REGIME_UNKNOWN, |r| r.code());
     let msg = ScienceTelemetry {
-        header: header(s.t_s, "cell"),
+        header: header(e, s.t_s, "cell"),
         ks_statistic_z: s.ks_z,
         ks_statistic_xy: s.ks_xy,
         ks_threshold: s.ks_threshold,
@@ -335,10 +362,16 @@ fn encode_science(s: &ScienceSample) -> Result<Encoded> {
 }
 
 /// Engine health (DiagnosticArray with one status; a warning when impacts were dropped).
-fn encode_diagnostics(t_s: f64, steps: u64, max_speed_mps: f64, impacts_dropped: u64) -> Result<Encoded> {
+fn encode_diagnostics(
+    e: MissionEpoch,
+    t_s: f64,
+    steps: u64,
+    max_speed_mps: f64,
+    impacts_dropped: u64,
+) -> Result<Encoded> {
     let kv = |k: &str, v: String| KeyValue { key: k.into(), value: v };
     let msg = DiagnosticArray {
-        header: header(t_s, ""),
+        header: header(e, t_s, ""),
         status: vec![DiagnosticStatus {
             level: if impacts_dropped > 0 { 1 } else { 0 },
             name: "spacegrains: engine".into(),
@@ -354,10 +387,11 @@ fn encode_diagnostics(t_s: f64, steps: u64, max_speed_mps: f64, impacts_dropped:
     message(TopicKey::Diagnostics, t_s, &msg)
 }
 
-/// Encodes a protocol event as `spacegrains_msgs/msg/ProtocolEvent` CDR.
-pub fn encode_protocol_event(ev: &ProtocolEventOut) -> Result<Vec<u8>> {
+/// Encodes a protocol event as `spacegrains_msgs/msg/ProtocolEvent` CDR, stamped in mission
+/// time at `e`.
+pub fn encode_protocol_event(e: MissionEpoch, ev: &ProtocolEventOut) -> Result<Vec<u8>> {
     let msg = ProtocolEvent {
-        header: header(ev.t_s, "cell"),
+        header: header(e, ev.t_s, "cell"),
         kind: ev.kind,
         step_index: ev.step_index,
         step_name: ev.step_name.clone(),
@@ -372,7 +406,8 @@ pub fn encode_protocol_event(ev: &ProtocolEventOut) -> Result<Vec<u8>> {
 pub trait MessageTap: Send {
     /// A metadata record (e.g. `spacegrains`, with the cell's dimensions).
     fn metadata(&mut self, name: &str, values: &BTreeMap<String, String>) -> Result<()>;
-    /// One message of `topic` at log time `t_ns` (simulated ns).
+    /// One message of `topic` at log time `t_ns` (ns: the mission epoch plus simulated time,
+    /// as in the recording).
     fn message(&mut self, topic: &str, t_ns: u64, cdr: &[u8]) -> Result<()>;
     /// The run is over.
     fn finish(&mut self) -> Result<()>;
@@ -400,6 +435,8 @@ pub struct McapSink {
     last_t: HashMap<TopicKey, u64>,
     /// Receivers of every message written (see [`MessageTap`]).
     taps: Vec<Box<dyn MessageTap>>,
+    /// Mission epoch: log times and stamps are this plus simulated time.
+    epoch: MissionEpoch,
 }
 
 impl std::fmt::Debug for McapSink {
@@ -444,7 +481,19 @@ impl McapSink {
             counts: BTreeMap::new(),
             last_t: HashMap::new(),
             taps: Vec::new(),
+            epoch: MissionEpoch::UNIX,
         })
+    }
+
+    /// Sets the mission epoch (before the first message): from then on every log and publish
+    /// time and every stamp is the epoch plus simulated time (`crate::mission`).
+    pub fn set_epoch(&mut self, epoch: MissionEpoch) {
+        self.epoch = epoch;
+    }
+
+    /// The mission epoch of the recording's times.
+    pub fn epoch(&self) -> MissionEpoch {
+        self.epoch
     }
 
     /// Adds a receiver of everything written from now on.
@@ -464,12 +513,12 @@ impl McapSink {
 
     /// Writes a protocol event.
     pub fn protocol_event(&mut self, ev: &ProtocolEventOut) -> Result<()> {
-        let bytes = encode_protocol_event(ev)?;
+        let bytes = encode_protocol_event(self.epoch, ev)?;
         self.write(TopicKey::ProtocolEvents, ev.t_s, &bytes)
     }
 
-    /// Writes one already-encoded message of `key` at simulated time `t_s` (a topic without a
-    /// channel in this recording is skipped).
+    /// Writes one already-encoded message of `key` at simulated time `t_s`, logged at the
+    /// epoch plus `t_s` (a topic without a channel in this recording is skipped).
     pub fn write_key(&mut self, key: TopicKey, t_s: f64, bytes: &[u8]) -> Result<()> {
         self.write(key, t_s, bytes)
     }
@@ -478,7 +527,7 @@ impl McapSink {
         let Some(&id) = self.channels.get(&key) else {
             return Ok(()); // topic not recorded (disabled stream)
         };
-        let t_ns = (t_s * 1e9).round().max(0.0) as u64;
+        let t_ns = u64::try_from(self.epoch.stamp_ns(t_s)).unwrap_or(0);
         let last = self.last_t.entry(key).or_insert(0);
         let t_ns = t_ns.max(*last);
         *last = t_ns;
@@ -505,7 +554,7 @@ impl McapSink {
 
 impl OutputSink for McapSink {
     fn output(&mut self, out: Output) -> Result<()> {
-        for (key, t_s, bytes) in encode(&out)? {
+        for (key, t_s, bytes) in encode(&out, self.epoch)? {
             self.write(key, t_s, &bytes)?;
         }
         Ok(())
@@ -552,6 +601,9 @@ pub struct RunReport {
     /// Pace (`max` or `realtime`) and figures against the wall clock, when on a bus or paced.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pacing: Option<serde_json::Value>,
+    /// Mission epoch (RFC 3339 UTC of simulated t = 0), when the run has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mission_epoch: Option<String>,
     /// Counters per transport (`dds`, `zenoh`): offered, sent, dropped, received, discarded.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub transports: BTreeMap<String, serde_json::Value>,

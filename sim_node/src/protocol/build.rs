@@ -4,19 +4,22 @@
 //! path and, through the span index, its line.
 
 use super::error::{Location, ProtocolError};
+use super::faults::{self, Fault, FaultStart, ScheduledFault};
 use super::raw::{
-    ActionName, CheckKindName, EngineKindName, FidelityName, IntegratorName, PistonName, PresetName, RawCell,
-    RawCheck, RawProtocol, RawRecording, RawStep, SetupName,
+    CheckKindName, EngineKindName, FidelityName, IntegratorName, PresetName, RawCell, RawCheck, RawProtocol,
+    RawRecording, SetupName,
 };
 use super::schedule::{self, Schedule};
 use super::spans::{parent_path, LineMap, SpanIndex};
+use super::steps;
 use super::types::{
-    Check, CheckKind, CompartmentState, EngineSettings, KsExpectation, MaterialOverrides, PistonSel,
+    Check, CheckKind, CompartmentState, Condition, EngineSettings, KsExpectation, MaterialOverrides,
     RecordingOptions, RegimeExpectation, StepAction, TimelineStep,
 };
 use super::Protocol;
 use crate::instrument::drive::MotorEnvelope;
-use crate::instrument::gravity::GravityProfile;
+use crate::instrument::gravity::{GravityProfile, GravityTimeline};
+use crate::mission::MissionEpoch;
 use granular::model::contact::ContactTable;
 use granular::{
     BidisperseSetup, CellPreset, ConfigError, EngineKind, Fidelity, Integrator, SimConfig, WallId,
@@ -81,9 +84,9 @@ impl Origin {
     }
 }
 
-type R<T> = Result<T, ProtocolError>;
+pub(super) type R<T> = Result<T, ProtocolError>;
 
-fn finite(o: &Origin, path: &str, v: f64) -> R<f64> {
+pub(super) fn finite(o: &Origin, path: &str, v: f64) -> R<f64> {
     if v.is_finite() {
         Ok(v)
     } else {
@@ -91,7 +94,7 @@ fn finite(o: &Origin, path: &str, v: f64) -> R<f64> {
     }
 }
 
-fn positive(o: &Origin, path: &str, v: f64) -> R<f64> {
+pub(super) fn positive(o: &Origin, path: &str, v: f64) -> R<f64> {
     if finite(o, path, v)? > 0.0 {
         Ok(v)
     } else {
@@ -99,7 +102,7 @@ fn positive(o: &Origin, path: &str, v: f64) -> R<f64> {
     }
 }
 
-fn non_negative(o: &Origin, path: &str, v: f64) -> R<f64> {
+pub(super) fn non_negative(o: &Origin, path: &str, v: f64) -> R<f64> {
     if finite(o, path, v)? >= 0.0 {
         Ok(v)
     } else {
@@ -117,7 +120,7 @@ fn count(o: &Origin, path: &str, v: i64, allow_zero: bool) -> R<usize> {
 }
 
 /// Refuses the first field that is set but not taken by `what`.
-fn only(o: &Origin, prefix: &str, what: &str, allowed: &[&str], set: &[(&str, bool)]) -> R<()> {
+pub(super) fn only(o: &Origin, prefix: &str, what: &str, allowed: &[&str], set: &[(&str, bool)]) -> R<()> {
     for (name, is_set) in set {
         if *is_set && !allowed.contains(name) {
             return Err(o.malformed(
@@ -129,7 +132,7 @@ fn only(o: &Origin, prefix: &str, what: &str, allowed: &[&str], set: &[(&str, bo
     Ok(())
 }
 
-fn required<T: Copy>(o: &Origin, path: &str, what: &str, v: Option<T>) -> R<T> {
+pub(super) fn required<T: Copy>(o: &Origin, path: &str, what: &str, v: Option<T>) -> R<T> {
     v.ok_or_else(|| o.malformed(path, format!("missing field (required by {what})")))
 }
 
@@ -140,6 +143,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         return Err(o.refused("name", "must not be empty"));
     }
     let seed = raw.seed.unwrap_or(1);
+    let epoch = raw.epoch.as_ref().map(|v| build_epoch(o, v)).transpose()?;
     let cell = build_cell(o, &raw.cell)?;
     let material = match &raw.material {
         None => MaterialOverrides::default(),
@@ -182,17 +186,16 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
             "the timeline is empty: give at least one [[timeline]] step (drive, then wait)",
         ));
     }
-    let timeline = raw
-        .timeline
+    let timeline = steps::build_timeline(o, &raw.timeline)?;
+    let envelope = MotorEnvelope::default();
+    let faults = raw
+        .faults
         .iter()
         .enumerate()
-        .map(|(i, s)| build_step(o, i, s))
-        .collect::<R<Vec<TimelineStep>>>()?;
-    let envelope = MotorEnvelope::default();
-    let schedule: Schedule = schedule::expand(&timeline, &cfg, &envelope).map_err(|f| {
-        let path = format!("timeline[{}].{}", f.step, f.field);
-        o.refused(o.present(&path), f.message)
-    })?;
+        .map(|(i, f)| faults::build_fault(o, i, f, &recording))
+        .collect::<R<Vec<Fault>>>()?;
+    let field = condition_field(o, &timeline, &faults, &gravity_settings, seed)?;
+    let mut schedule = expand_schedule(o, &timeline, &cfg, &envelope, field.as_ref())?;
 
     let end = schedule.timeline_end_s;
     let duration_s = match raw.duration_s {
@@ -215,6 +218,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         }
     };
 
+    attach_faults(o, &mut schedule, &faults, field.as_ref(), duration_s)?;
     let checks = raw
         .checks
         .iter()
@@ -227,6 +231,7 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         description: raw.description,
         seed,
         duration_s,
+        epoch,
         cell,
         material,
         engine,
@@ -235,13 +240,114 @@ pub(crate) fn build(raw: RawProtocol, origin: Origin) -> R<Protocol> {
         recording,
         timeline,
         checks,
+        faults,
         schedule,
         envelope,
         origin,
     })
 }
 
-fn mm(v: f64) -> f64 {
+/// `epoch`: a UTC time (`"2027-03-14T09:30:00Z"`, or the same as a TOML date-time).
+fn build_epoch(o: &Origin, v: &toml::Value) -> R<MissionEpoch> {
+    let text = match v {
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Datetime(d) => d.to_string(),
+        other => {
+            return Err(o.malformed(
+                "epoch",
+                format!(
+                    "invalid type: {}, expected a UTC time such as \"2027-03-14T09:30:00Z\"",
+                    other.type_str()
+                ),
+            ))
+        }
+    };
+    MissionEpoch::parse(&text).map_err(|e| o.refused("epoch", e))
+}
+
+/// The gravity field of a run with `seed`, when a `wait_until` or a fault's start is a
+/// condition on gravity (it is a pure function of the seed and time).
+pub(crate) fn condition_field(
+    o: &Origin,
+    timeline: &[TimelineStep],
+    faults: &[Fault],
+    gravity: &GravityProfile,
+    seed: u64,
+) -> R<Option<GravityTimeline>> {
+    let waits = timeline.iter().any(|s| matches!(s.action, StepAction::WaitUntil { .. }));
+    let conditioned = faults.iter().any(|f| matches!(f.start, FaultStart::When { .. }));
+    if !(waits || conditioned) {
+        return Ok(None);
+    }
+    gravity.build(seed).map(Some).map_err(|e| o.refused(o.present("gravity"), e.to_string()))
+}
+
+/// The timeline expanded, every command validated; `wait_until` conditions on gravity
+/// resolved on `field` (from [`condition_field`]).
+pub(crate) fn expand_schedule(
+    o: &Origin,
+    timeline: &[TimelineStep],
+    cfg: &SimConfig,
+    envelope: &MotorEnvelope,
+    field: Option<&GravityTimeline>,
+) -> R<Schedule> {
+    let field_ref = field.map(|g| g as &dyn granular::AccelerationField);
+    schedule::expand(timeline, cfg, envelope, field_ref).map_err(|f| {
+        let base = timeline.get(f.step).map_or_else(|| format!("timeline[{}]", f.step), |s| s.path.clone());
+        let path = format!("{base}.{}", f.field);
+        o.refused(o.present(&path), f.message)
+    })
+}
+
+/// Resolves each fault's window (a condition on `field`) within the run's `duration_s`, and
+/// adds the faults and their start and end events to `schedule`.
+pub(crate) fn attach_faults(
+    o: &Origin,
+    schedule: &mut Schedule,
+    faults: &[Fault],
+    field: Option<&GravityTimeline>,
+    duration_s: f64,
+) -> R<()> {
+    for (index, f) in faults.iter().enumerate() {
+        let start_s = match f.start {
+            FaultStart::At(t) => t,
+            FaultStart::When { condition, after_s } => {
+                let Condition::GravityBelow { threshold_mps2, hold_s } = condition;
+                let g = field.map(|g| g as &dyn granular::AccelerationField);
+                let found = g.and_then(|g| {
+                    schedule::gravity_below(
+                        g,
+                        threshold_mps2,
+                        hold_s,
+                        after_s,
+                        (duration_s - after_s).max(0.0),
+                    )
+                });
+                found.ok_or_else(|| {
+                    o.refused(
+                        &format!("{}.condition", f.path),
+                        format!(
+                            "{} never holds between t = {after_s} s and the end of the run",
+                            condition.describe()
+                        ),
+                    )
+                })?
+            }
+        };
+        let end_s = start_s + f.duration_s;
+        if end_s > duration_s + TIME_EPS_S {
+            return Err(o.refused(
+                o.present(&format!("{}.duration_s", f.path)),
+                format!("the fault lasts from t = {start_s} s to {end_s} s, after the protocol's end at {duration_s} s"),
+            ));
+        }
+        schedule.faults.push(ScheduledFault { index, fault: f.clone(), start_s, end_s });
+    }
+    schedule.add_fault_events();
+    Ok(())
+}
+
+pub(super) fn mm(v: f64) -> f64 {
     v * 1e-3
 }
 
@@ -505,6 +611,13 @@ fn build_recording(o: &Origin, r: Option<&RawRecording>) -> R<RecordingOptions> 
         chunk_size_kib: u32::try_from(chunk)
             .map_err(|_| o.refused("recording.chunk_size_kib", "out of range"))?,
         chunk_wall_s: chunk_wall_s(o, r.chunk_wall_s, d.chunk_wall_s)?,
+        clock_rate_hz: rate("recording.clock_rate_hz", r.clock_rate_hz, d.clock_rate_hz)?,
+        piston_state_rate_hz: rate(
+            "recording.piston_state_rate_hz",
+            r.piston_state_rate_hz,
+            d.piston_state_rate_hz,
+        )?,
+        gravity_rate_hz: rate("recording.gravity_rate_hz", r.gravity_rate_hz, d.gravity_rate_hz)?,
     })
 }
 
@@ -535,6 +648,9 @@ pub(crate) fn check_rates(o: &Origin, r: &RecordingOptions, cfg: &SimConfig, fid
         (r.science, "recording.science_rate_hz", r.science_rate_hz),
         (r.drive_state, "recording.drive_state_rate_hz", r.drive_state_rate_hz),
         (r.grains, "recording.grains_rate_hz", r.grains_rate_hz),
+        (true, "recording.clock_rate_hz", r.clock_rate_hz),
+        (true, "recording.piston_state_rate_hz", r.piston_state_rate_hz),
+        (true, "recording.gravity_rate_hz", r.gravity_rate_hz),
     ];
     for (on, path, rate) in streams {
         if on && rate > step_rate_hz {
@@ -548,61 +664,6 @@ pub(crate) fn check_rates(o: &Origin, r: &RecordingOptions, cfg: &SimConfig, fid
         }
     }
     Ok(())
-}
-
-fn build_step(o: &Origin, i: usize, s: &RawStep) -> R<TimelineStep> {
-    let p = format!("timeline[{i}]");
-    let set = [
-        ("piston", s.piston.is_some()),
-        ("amplitude_mm", s.amplitude_mm.is_some()),
-        ("frequency_hz", s.frequency_hz.is_some()),
-        ("phase_deg", s.phase_deg.is_some()),
-        ("ramp_s", s.ramp_s.is_some()),
-        ("duration_s", s.duration_s.is_some()),
-    ];
-    let piston = match s.piston.unwrap_or(PistonName::Both) {
-        PistonName::Both => PistonSel::Both,
-        PistonName::Bottom => PistonSel::Bottom,
-        PistonName::Top => PistonSel::Top,
-    };
-    let ramp = |v: Option<f64>| non_negative(o, &format!("{p}.ramp_s"), v.unwrap_or(0.0));
-    let action = match s.action {
-        ActionName::Drive => {
-            only(
-                o,
-                &p,
-                "action = \"drive\"",
-                &["action", "label", "piston", "amplitude_mm", "frequency_hz", "phase_deg", "ramp_s"],
-                &set,
-            )?;
-            StepAction::Drive {
-                piston,
-                amplitude_m: s
-                    .amplitude_mm
-                    .map(|v| non_negative(o, &format!("{p}.amplitude_mm"), v).map(mm))
-                    .transpose()?,
-                frequency_hz: s
-                    .frequency_hz
-                    .map(|v| positive(o, &format!("{p}.frequency_hz"), v))
-                    .transpose()?,
-                phase_rad: s
-                    .phase_deg
-                    .map(|v| finite(o, &format!("{p}.phase_deg"), v).map(f64::to_radians))
-                    .transpose()?,
-                ramp_s: ramp(s.ramp_s)?,
-            }
-        }
-        ActionName::Wait => {
-            only(o, &p, "action = \"wait\"", &["action", "label", "duration_s"], &set)?;
-            let d = required(o, &format!("{p}.duration_s"), "action = \"wait\"", s.duration_s)?;
-            StepAction::Wait { duration_s: positive(o, &format!("{p}.duration_s"), d)? }
-        }
-        ActionName::StopDrive => {
-            only(o, &p, "action = \"stop_drive\"", &["action", "label", "piston", "ramp_s"], &set)?;
-            StepAction::StopDrive { piston, ramp_s: ramp(s.ramp_s)? }
-        }
-    };
-    Ok(TimelineStep { label: s.label.clone(), action })
 }
 
 /// Builds `checks[i]`: its kind's fields, then its window within the run's `duration_s`.

@@ -34,12 +34,14 @@
 
 pub mod checks;
 pub mod error;
+pub mod faults;
 pub mod schedule;
 pub mod types;
 
 mod build;
 mod raw;
 mod spans;
+mod steps;
 
 #[cfg(test)]
 mod tests;
@@ -50,14 +52,19 @@ use std::path::Path;
 pub use build::GRAVITY_PROFILES;
 pub use checks::{evaluate, CheckOutcome, Observation};
 pub use error::{Location, ProtocolError, MAX_SHOWN_CHARS};
-pub use schedule::{Schedule, ScheduledCommand, StepTiming, MAX_DRIVE_SPEED_RATIO};
+pub use schedule::{
+    Schedule, ScheduledCommand, StepTiming, TimelineEvent, TimelineEventKind, CONDITION_GRID_S,
+    MAX_DRIVE_SPEED_RATIO,
+};
+pub use steps::{MAX_EXPANDED_STEPS, MAX_REPEAT_DEPTH, MAX_WAIT_S};
 pub use types::{
-    Check, CheckKind, CompartmentState, EngineSettings, KsExpectation, MaterialOverrides, PistonSel,
-    RecordingOptions, RegimeExpectation, StepAction, TimelineStep,
+    Check, CheckKind, CompartmentState, Condition, EngineSettings, KsExpectation, MaterialOverrides,
+    OnTimeout, PistonSel, RecordingOptions, RegimeExpectation, StepAction, TimelineStep,
 };
 
 use crate::instrument::drive::MotorEnvelope;
 use crate::instrument::gravity::GravityProfile;
+use crate::mission::MissionEpoch;
 use build::Origin;
 use granular::{CellPreset, Fidelity, SimConfig};
 use spans::guess_field_at_line;
@@ -70,6 +77,7 @@ pub struct Protocol {
     description: String,
     seed: u64,
     duration_s: f64,
+    epoch: Option<MissionEpoch>,
     cell: CellPreset,
     material: MaterialOverrides,
     engine: EngineSettings,
@@ -78,6 +86,7 @@ pub struct Protocol {
     recording: RecordingOptions,
     timeline: Vec<TimelineStep>,
     checks: Vec<Check>,
+    faults: Vec<faults::Fault>,
     schedule: Schedule,
     envelope: MotorEnvelope,
     origin: Origin,
@@ -90,6 +99,7 @@ impl fmt::Debug for Protocol {
             .field("name", &self.name)
             .field("seed", &self.seed)
             .field("duration_s", &self.duration_s)
+            .field("epoch", &self.epoch)
             .field("cell", &self.cell)
             .field("material", &self.material)
             .field("engine", &self.engine)
@@ -167,9 +177,42 @@ impl Protocol {
     }
 
     /// The timeline expanded to drive commands (already checked against the geometry and
-    /// validated by the drive, with [`Protocol::motor_envelope`]).
+    /// validated by the drive, with [`Protocol::motor_envelope`]) and its other events, for a
+    /// run with the protocol's own seed.
     pub fn schedule(&self) -> &Schedule {
         &self.schedule
+    }
+
+    /// The schedule of a run with `seed`: the same as [`Protocol::schedule`] unless a
+    /// `wait_until` on gravity depends on the seed's g-jitter, which then is resolved again (and
+    /// refused, naming the step, if the run would now time out, or outlast `duration_s`).
+    pub fn schedule_for_seed(&self, seed: u64) -> Result<Schedule, ProtocolError> {
+        let field =
+            build::condition_field(&self.origin, &self.timeline, &self.faults, &self.gravity_settings, seed)?;
+        if seed == self.seed || field.is_none() {
+            return Ok(self.schedule.clone());
+        }
+        let cfg = build::nominal_config(
+            &self.origin,
+            &self.cell,
+            &self.material,
+            &self.engine,
+            self.engine.fidelity,
+            seed,
+        )?;
+        let mut schedule =
+            build::expand_schedule(&self.origin, &self.timeline, &cfg, &self.envelope, field.as_ref())?;
+        if schedule.timeline_end_s > self.duration_s + 1e-9 {
+            return Err(self.refusal(
+                "duration_s",
+                format!(
+                    "with seed {seed} the timeline runs to t = {} s, beyond the protocol's {} s",
+                    schedule.timeline_end_s, self.duration_s
+                ),
+            ));
+        }
+        build::attach_faults(&self.origin, &mut schedule, &self.faults, field.as_ref(), self.duration_s)?;
+        Ok(schedule)
     }
 
     /// The motor envelope the schedule was validated against: the one the run's drive must
@@ -215,6 +258,11 @@ impl Protocol {
     pub fn duration_s(&self) -> f64 {
         self.duration_s
     }
+    /// `epoch`: the mission epoch (UTC of simulated t = 0), if the protocol sets one; the
+    /// command line's `--epoch` overrides it ([`crate::mission`]).
+    pub fn epoch(&self) -> Option<MissionEpoch> {
+        self.epoch
+    }
     /// The cell preset, SI.
     pub fn cell(&self) -> &CellPreset {
         &self.cell
@@ -250,6 +298,10 @@ impl Protocol {
     /// The checks.
     pub fn checks(&self) -> &[Check] {
         &self.checks
+    }
+    /// The faults (`[[faults]]`); their windows for a run are in its schedule.
+    pub fn faults(&self) -> &[faults::Fault] {
+        &self.faults
     }
 }
 

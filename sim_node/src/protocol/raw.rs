@@ -15,6 +15,8 @@ pub(crate) struct RawProtocol {
     pub description: String,
     pub seed: Option<u64>,
     pub duration_s: Option<f64>,
+    /// Mission epoch, a UTC time string (or a TOML date-time), checked in `build`.
+    pub epoch: Option<toml::Value>,
     pub cell: RawCell,
     pub material: Option<RawMaterial>,
     pub engine: Option<RawEngine>,
@@ -24,6 +26,8 @@ pub(crate) struct RawProtocol {
     pub timeline: Vec<RawStep>,
     #[serde(default)]
     pub checks: Vec<RawCheck>,
+    #[serde(default)]
+    pub faults: Vec<RawFault>,
 }
 
 /// Names of [`granular::CellPreset`] as [`granular::CellPreset::name`] spells them.
@@ -129,6 +133,9 @@ pub(crate) struct RawRecording {
     pub grains_rate_hz: Option<f64>,
     pub chunk_size_kib: Option<i64>,
     pub chunk_wall_s: Option<f64>,
+    pub clock_rate_hz: Option<f64>,
+    pub piston_state_rate_hz: Option<f64>,
+    pub gravity_rate_hz: Option<f64>,
 }
 
 /// Timeline actions.
@@ -138,6 +145,24 @@ pub(crate) enum ActionName {
     Drive,
     Wait,
     StopDrive,
+    Prompt,
+    WaitUntil,
+    Repeat,
+}
+
+/// `wait_until` conditions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum ConditionName {
+    GravityBelow,
+}
+
+/// What a `wait_until` does when its condition is not met in time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum OnTimeoutName {
+    Fail,
+    Continue,
 }
 
 /// Piston names.
@@ -161,6 +186,19 @@ pub(crate) struct RawStep {
     pub phase_deg: Option<f64>,
     pub ramp_s: Option<f64>,
     pub duration_s: Option<f64>,
+    /// Absolute time tag: the step starts at this simulated time (s).
+    pub at_s: Option<f64>,
+    /// `prompt`: what the operator is told.
+    pub text: Option<String>,
+    /// `wait_until`: the condition and its parameters.
+    pub condition: Option<ConditionName>,
+    pub threshold_g: Option<f64>,
+    pub hold_s: Option<f64>,
+    pub timeout_s: Option<f64>,
+    pub on_timeout: Option<OnTimeoutName>,
+    /// `repeat`: how many times, and the steps repeated.
+    pub count: Option<i64>,
+    pub steps: Option<Vec<RawStep>>,
 }
 
 /// Check kinds.
@@ -188,4 +226,49 @@ pub(crate) struct RawCheck {
     pub tolerance_mm: Option<f64>,
     pub min_j: Option<f64>,
     pub max_j: Option<f64>,
+}
+
+/// Fault kinds (`[[faults]] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum FaultKindName {
+    AccelerometerBias,
+    AccelerometerDrift,
+    AccelerometerStuck,
+    AccelerometerDropout,
+    AccelerometerSaturation,
+    AccelerometerNoise,
+    ForceDropout,
+    ForceStuck,
+    CameraFrameDrop,
+    CameraFreeze,
+    CameraBlack,
+    GSpike,
+    JitterBurst,
+    LossOfSignal,
+    BusDelay,
+}
+
+/// One `[[faults]]` entry.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a [[faults]] table")]
+pub(crate) struct RawFault {
+    pub kind: FaultKindName,
+    pub name: Option<String>,
+    pub target: Option<String>,
+    pub at_s: Option<f64>,
+    pub condition: Option<ConditionName>,
+    pub threshold_g: Option<f64>,
+    pub hold_s: Option<f64>,
+    pub after_s: Option<f64>,
+    pub duration_s: Option<f64>,
+    pub bias_mps2: Option<f64>,
+    pub drift_mps2_per_s: Option<f64>,
+    pub limit_mps2: Option<f64>,
+    pub noise_rms_mps2: Option<f64>,
+    pub accel_mps2: Option<[f64; 3]>,
+    pub jitter_rms_mps2: Option<f64>,
+    pub jitter_band_hz: Option<[f64; 2]>,
+    pub queue: Option<bool>,
+    pub delay_s: Option<f64>,
 }

@@ -18,10 +18,50 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::types::{PistonSel, StepAction, TimelineStep};
+use super::faults::ScheduledFault;
+use super::types::{Condition, OnTimeout, PistonSel, StepAction, TimelineStep};
 use crate::instrument::drive::{self, CellLimits, CommandField, DriveCommand, MotorEnvelope};
 use granular::model::contact::reference_speed_mps;
-use granular::{CellMotion, DriveSetting, PistonDrive, SimConfig};
+use granular::{AccelerationField, CellMotion, DriveSetting, PistonDrive, SimConfig};
+
+/// Simulated time between two evaluations of a `wait_until` condition (s): the conditions are
+/// looked at on the whole milliseconds of simulated time, the grid on which commands from the
+/// bus take effect too, so a wait ends on a millisecond.
+pub const CONDITION_GRID_S: f64 = 1e-3;
+
+/// What a protocol event of the timeline (other than a drive command) says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TimelineEventKind {
+    /// A `wait_until` started (protocol event `STEP_STARTED`).
+    WaitStarted,
+    /// A `wait_until`'s condition held (`STEP_ENDED`).
+    WaitMet,
+    /// A `wait_until` timed out and the timeline went on (`WAIT_TIMED_OUT`).
+    WaitTimedOut,
+    /// An operator prompt (`PROMPT`).
+    Prompt,
+    /// A fault began (`FAULT_STARTED`; `step_index` is the fault's index in `[[faults]]`).
+    FaultStarted,
+    /// A fault ended (`FAULT_ENDED`).
+    FaultEnded,
+}
+
+/// A protocol event the run publishes at `t_s` (`<ns>/protocol/events`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimelineEvent {
+    /// Simulated time (s).
+    pub t_s: f64,
+    /// What happened.
+    pub kind: TimelineEventKind,
+    /// Zero-based index of the expanded step.
+    pub step_index: usize,
+    /// The step's name.
+    pub name: String,
+    /// The event in words (a prompt's text).
+    pub text: String,
+    /// For [`TimelineEventKind::WaitMet`]: the condition the run verifies at `t_s`.
+    pub condition: Option<Condition>,
+}
 
 /// A drive command drawn from a drive plan (timeline) at simulated time `t_s`; fields as
 /// the ICD's `DriveCommand`, SI units.
@@ -44,8 +84,12 @@ pub struct ScheduledCommand {
     pub requested_ramp_s: f64,
     /// Command id: 1, 2, … in order.
     pub id: u32,
-    /// Zero-based index of the timeline step that issued it.
+    /// Zero-based index of the timeline step that issued it (in the expanded timeline:
+    /// repeat blocks unrolled).
     pub step_index: usize,
+    /// Where that step is in the file: `timeline[2]`, or `timeline[3].steps[1]` in a repeat
+    /// block.
+    pub step_path: String,
 }
 
 /// When a timeline step starts and ends (equal for commands; a wait lasts its duration).
@@ -66,6 +110,10 @@ pub struct StepTiming {
 pub struct Schedule {
     /// Commands in time order (ties in timeline order).
     pub commands: Vec<ScheduledCommand>,
+    /// The other protocol events (prompts, waits for a condition, faults), in time order.
+    pub events: Vec<TimelineEvent>,
+    /// The faults, with their windows for this run.
+    pub faults: Vec<ScheduledFault>,
     /// Start and end of every step.
     pub steps: Vec<StepTiming>,
     /// End of the timeline: the sum of its waits (s).
@@ -122,11 +170,13 @@ struct Drives<'e> {
 
 /// Expands `timeline` against the nominal configuration `cfg` (already validated), checking
 /// each command against the geometry over its ramp and against the drive's own validation
-/// with `envelope`.
+/// with `envelope`; `gravity` is the run's field, on which `wait_until` conditions on gravity
+/// are resolved (it is a pure function of the seed and time).
 pub(crate) fn expand(
     timeline: &[TimelineStep],
     cfg: &SimConfig,
     envelope: &MotorEnvelope,
+    gravity: Option<&dyn AccelerationField>,
 ) -> Result<Schedule, StepFault> {
     let g = Geometry::of(cfg);
     let f0 = cfg.cell.frequency_hz;
@@ -138,14 +188,38 @@ pub(crate) fn expand(
         envelope,
     };
     let mut commands = Vec::new();
+    let mut events = Vec::new();
     let mut steps = Vec::with_capacity(timeline.len());
     let mut t = 0.0_f64;
 
     for (i, step) in timeline.iter().enumerate() {
+        if let Some(at) = step.at_s {
+            if at < t - 1e-9 {
+                return Err(StepFault {
+                    step: i,
+                    field: "at_s",
+                    message: format!(
+                        "the timeline is already at t = {t} s when this step comes (at_s = {at} s)"
+                    ),
+                });
+            }
+            t = at;
+        }
         let start = t;
         let (piston, amplitude_m, frequency_hz, phase_rad, ramp_s) = match &step.action {
             StepAction::Wait { duration_s } => {
                 t += duration_s;
+                steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
+                continue;
+            }
+            StepAction::Prompt { text } => {
+                let event = event(t, TimelineEventKind::Prompt, i, step, text.clone());
+                events.push(event);
+                steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
+                continue;
+            }
+            StepAction::WaitUntil { condition, timeout_s, on_timeout } => {
+                t = wait_until(i, step, (condition, *timeout_s, *on_timeout), t, gravity, &mut events)?;
                 steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
                 continue;
             }
@@ -178,12 +252,134 @@ pub(crate) fn expand(
         }
         check_targets(&g, i, piston, &targets, f, amplitude_m.is_some())?;
         let given = Given { amplitude: amplitude_m.is_some(), frequency: frequency_hz.is_some() };
-        let request = Request { t_s: t, piston, f, phase_rad, ramp_s, step: i, given };
+        let request =
+            Request { t_s: t, piston, f, phase_rad, ramp_s, step: i, path: step.path.clone(), given };
         push_commands(&mut commands, &mut drives, &request, &targets)?;
         drives.frequency_hz = f;
         steps.push(StepTiming { index: i, name: step.name(), start_s: start, end_s: t });
     }
-    Ok(Schedule { commands, steps, timeline_end_s: t })
+    Ok(Schedule { commands, events, faults: Vec::new(), steps, timeline_end_s: t })
+}
+
+impl Schedule {
+    /// Adds a start and an end event for each fault, and keeps the events in time order (a
+    /// fault's events after the timeline's own at the same time).
+    pub(crate) fn add_fault_events(&mut self) {
+        for f in &self.faults {
+            let what = format!("{} on {}", f.fault.kind.name(), f.fault.kind.target());
+            for (t_s, kind, text) in [
+                (
+                    f.start_s,
+                    TimelineEventKind::FaultStarted,
+                    format!("fault injected: {what}, for {} s", f.fault.duration_s),
+                ),
+                (f.end_s, TimelineEventKind::FaultEnded, format!("fault cleared: {what}")),
+            ] {
+                self.events.push(TimelineEvent {
+                    t_s,
+                    kind,
+                    step_index: f.index,
+                    name: f.fault.name.clone(),
+                    text,
+                    condition: None,
+                });
+            }
+        }
+        self.events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    }
+}
+
+fn event(t_s: f64, kind: TimelineEventKind, i: usize, step: &TimelineStep, text: String) -> TimelineEvent {
+    TimelineEvent { t_s, kind, step_index: i, name: step.name(), text, condition: None }
+}
+
+/// Step `i`, a `wait_until` from `t_s`: its events, and when the timeline goes on.
+fn wait_until(
+    i: usize,
+    step: &TimelineStep,
+    (condition, timeout_s, on_timeout): (&Condition, f64, OnTimeout),
+    t_s: f64,
+    gravity: Option<&dyn AccelerationField>,
+    events: &mut Vec<TimelineEvent>,
+) -> Result<f64, StepFault> {
+    let what = condition.describe();
+    let text = format!("waiting until {what}, at most {timeout_s} s");
+    events.push(event(t_s, TimelineEventKind::WaitStarted, i, step, text));
+    let met = match condition {
+        Condition::GravityBelow { threshold_mps2, hold_s } => {
+            let g = gravity.ok_or_else(|| StepFault {
+                step: i,
+                field: "condition",
+                message: "a condition on gravity needs the run's gravity profile".into(),
+            })?;
+            gravity_below(g, *threshold_mps2, *hold_s, t_s, timeout_s)
+        }
+    };
+    match (met, on_timeout) {
+        (Some(t_met), _) => {
+            let text = format!("{what} held at t = {t_met:.3} s, {:.3} s after the wait began", t_met - t_s);
+            events.push(TimelineEvent {
+                condition: Some(*condition),
+                ..event(t_met, TimelineEventKind::WaitMet, i, step, text)
+            });
+            Ok(t_met)
+        }
+        (None, OnTimeout::Continue) => {
+            let t_end = t_s + timeout_s;
+            let text = format!("{what} did not hold within {timeout_s} s: the timeline goes on (on_timeout = continue)");
+            events.push(event(t_end, TimelineEventKind::WaitTimedOut, i, step, text));
+            Ok(t_end)
+        }
+        (None, OnTimeout::Fail) => Err(StepFault {
+            step: i,
+            field: "timeout_s",
+            message: format!(
+                "{what} never holds between t = {t_s:.3} s and t = {:.3} s (on_timeout = \"fail\"): the run \
+                 would time out here; lengthen timeout_s, change the condition, or give on_timeout = \"continue\"",
+                t_s + timeout_s
+            ),
+        }),
+    }
+}
+
+/// The first time on the [`CONDITION_GRID_S`] grid, from `start_s` to `start_s + timeout_s`,
+/// at which |g| has been below `threshold_mps2` on every grid point of the last `hold_s`
+/// (counted from `start_s`); `None` if there is none.
+pub fn gravity_below(
+    g: &dyn AccelerationField,
+    threshold_mps2: f64,
+    hold_s: f64,
+    start_s: f64,
+    timeout_s: f64,
+) -> Option<f64> {
+    let first = (start_s / CONDITION_GRID_S - 1e-6).ceil() as i64;
+    let last = ((start_s + timeout_s) / CONDITION_GRID_S + 1e-6).floor() as i64;
+    let need = (hold_s / CONDITION_GRID_S).round() as i64;
+    let mut below_since: Option<i64> = None;
+    for k in first..=last {
+        let t = k as f64 * CONDITION_GRID_S;
+        if g.acceleration_mps2(t).norm() < threshold_mps2 {
+            let since = *below_since.get_or_insert(k);
+            if k - since >= need {
+                return Some(t);
+            }
+        } else {
+            below_since = None;
+        }
+    }
+    None
+}
+
+/// Whether the gravity condition `c` holds at `t_s` on `g` (the run's check of a resolved
+/// wait): |g| below the threshold on every grid point of the `hold_s` before it.
+pub fn condition_holds(c: &Condition, g: &dyn AccelerationField, t_s: f64) -> bool {
+    match c {
+        Condition::GravityBelow { threshold_mps2, hold_s } => {
+            let k = (t_s / CONDITION_GRID_S).round() as i64;
+            let need = (hold_s / CONDITION_GRID_S).round() as i64;
+            (k - need..=k).all(|j| g.acceleration_mps2(j as f64 * CONDITION_GRID_S).norm() < *threshold_mps2)
+        }
+    }
 }
 
 /// Target settings [bottom, top] after a command (unaddressed pistons keep theirs).
@@ -294,6 +490,7 @@ struct Request {
     phase_rad: Option<f64>,
     ramp_s: f64,
     step: usize,
+    path: String,
     given: Given,
 }
 
@@ -354,6 +551,7 @@ fn push_commands(
             requested_ramp_s: r.ramp_s,
             id,
             step_index: r.step,
+            step_path: r.path.clone(),
         });
     }
     Ok(())

@@ -564,3 +564,162 @@ fn gravity_is_typed_when_the_protocol_is_read() {
     assert!(e.field().is_some_and(|f| f.starts_with("gravity")), "{e}");
     assert!(e.to_string().contains("jitter_rms_mps2") || e.to_string().contains("invalid type"), "{e}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Operations timeline (issue 18): repeat blocks, time tags, prompts, wait_until
+// ---------------------------------------------------------------------------------------------
+
+/// A parabola in miniature: 20 ms of 1 g, 30 ms of 1.8 g pull-up, then 0.2 s of microgravity
+/// without jitter, 30 ms of pull-out, and 1 g after.
+const SHORT_PARABOLA: &str =
+    "\n[gravity]\nprofile = \"parabolic_flight\"\nparabolas = 1\nlead_in_1g_s = 0.02\n\
+    pullup_s = 0.03\nmicrogravity_s = 0.2\njitter_rms_g = 0.0\npullout_s = 0.03\n";
+
+fn ops(steps: &str) -> String {
+    format!("name = \"ops\"\n[cell]\npreset = \"space_grains_main\"\ngrains = 100\n{SHORT_PARABOLA}\n{steps}")
+}
+
+const WAIT_INJECTION: &str = "[[timeline]]\naction = \"wait_until\"\nlabel = \"injection\"\n\
+    condition = \"gravity_below\"\nthreshold_g = 0.1\nhold_s = 0.01\ntimeout_s = 1.0\n";
+
+const DRIVE_AND_WAIT: &str = "[[timeline]]\naction = \"drive\"\namplitude_mm = 5\nramp_s = 0.01\n\n\
+    [[timeline]]\naction = \"wait\"\nduration_s = 0.05\n";
+
+#[test]
+fn wait_until_waits_for_the_injection_and_the_timeline_goes_on_from_there() {
+    let p = parse(&ops(&format!("{WAIT_INJECTION}\n{DRIVE_AND_WAIT}"))).unwrap();
+    let s = p.schedule();
+    // Microgravity from t = 0.05 s; |g| < 0.1 g on every millisecond of the 10 ms after it.
+    let c = &s.commands[0];
+    assert!((c.t_s - 0.06).abs() < 1e-9, "drive at {}", c.t_s);
+    assert_eq!(c.step_path, "timeline[1]");
+    let kinds: Vec<(TimelineEventKind, f64)> = s.events.iter().map(|e| (e.kind, e.t_s)).collect();
+    assert_eq!(kinds.len(), 2);
+    assert_eq!(kinds[0], (TimelineEventKind::WaitStarted, 0.0));
+    assert_eq!(kinds[1].0, TimelineEventKind::WaitMet);
+    assert!((kinds[1].1 - 0.06).abs() < 1e-9);
+    assert!((s.timeline_end_s - 0.11).abs() < 1e-9);
+    // Without the hold, the first millisecond of microgravity.
+    let p =
+        parse(&ops(&format!("{}\n{DRIVE_AND_WAIT}", WAIT_INJECTION.replace("hold_s = 0.01", "hold_s = 0"))))
+            .unwrap();
+    assert!((p.schedule().commands[0].t_s - 0.05).abs() < 1e-9);
+}
+
+#[test]
+fn a_wait_that_would_time_out_is_refused_unless_the_protocol_goes_on() {
+    let never = WAIT_INJECTION
+        .replace("threshold_g = 0.1", "threshold_g = 0.1\n")
+        .replace("hold_s = 0.01", "hold_s = 0.5");
+    let text = ops(&format!("{never}\n{DRIVE_AND_WAIT}"));
+    let e = err(&text);
+    assert_eq!(e.field(), Some("timeline[0].timeout_s"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "timeout_s")), "{e}");
+    assert!(e.to_string().contains("never holds"), "{e}");
+    let go_on = ops(&format!("{}on_timeout = \"continue\"\n\n{DRIVE_AND_WAIT}", never));
+    let p = parse(&go_on).unwrap();
+    assert!((p.schedule().commands[0].t_s - 1.0).abs() < 1e-9);
+    assert_eq!(p.schedule().events[1].kind, TimelineEventKind::WaitTimedOut);
+}
+
+#[test]
+fn a_bad_condition_is_refused_naming_the_field() {
+    let cases: [(&str, &str, &str); 7] = [
+        ("condition = \"gravity_below\"", "condition = \"gravity_above\"", "timeline[0].condition"),
+        ("threshold_g = 0.1", "threshold_g = -0.1", "timeline[0].threshold_g"),
+        ("threshold_g = 0.1", "threshold_g = nan", "timeline[0].threshold_g"),
+        ("threshold_g = 0.1\n", "", "timeline[0].threshold_g"),
+        ("timeout_s = 1.0", "timeout_s = 0", "timeline[0].timeout_s"),
+        ("timeout_s = 1.0", "timeout_s = 1e300", "timeline[0].timeout_s"),
+        ("hold_s = 0.01", "hold_s = 0.01\nduration_s = 1", "timeline[0].duration_s"),
+    ];
+    for (from, to, field) in cases {
+        let text = ops(&format!("{}\n{DRIVE_AND_WAIT}", WAIT_INJECTION.replace(from, to)));
+        let e = err(&text);
+        assert_eq!(e.field(), Some(field), "{to}: {e}");
+        assert!(e.line().is_some(), "{to}: {e}");
+    }
+    let e = err(&ops(&format!("{}on_timeout = \"retry\"\n\n{DRIVE_AND_WAIT}", WAIT_INJECTION)));
+    assert_eq!(e.field(), Some("timeline[0].on_timeout"), "{e}");
+}
+
+#[test]
+fn repeat_blocks_unroll_with_the_path_and_repetition_of_each_step() {
+    let text = ops("[[timeline]]\naction = \"repeat\"\nlabel = \"cycle\"\ncount = 3\n\n\
+         [[timeline.steps]]\naction = \"drive\"\namplitude_mm = 4\nramp_s = 0.01\n\n\
+         [[timeline.steps]]\naction = \"wait\"\nduration_s = 0.02\n\n\
+         [[timeline.steps]]\naction = \"stop_drive\"\nramp_s = 0.01\n\n\
+         [[timeline.steps]]\naction = \"wait\"\nduration_s = 0.02\n");
+    let p = parse(&text).unwrap();
+    assert_eq!(p.timeline().len(), 12);
+    assert_eq!(p.timeline()[5].path, "timeline[0].steps[1]");
+    assert_eq!(p.timeline()[5].name(), "wait 0.02 s [cycle 2/3]");
+    let s = p.schedule();
+    assert_eq!(s.commands.len(), 6);
+    assert!((s.commands[4].t_s - 0.08).abs() < 1e-9);
+    assert_eq!(s.commands[4].step_path, "timeline[0].steps[0]");
+    assert!((s.timeline_end_s - 0.12).abs() < 1e-9);
+    // An error inside the block names the step's own line.
+    let bad = text.replace("amplitude_mm = 4", "amplitude_mm = 40");
+    let e = err(&bad);
+    assert_eq!(e.field(), Some("timeline[0].steps[0].amplitude_mm"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&bad, "amplitude_mm = 40")));
+    for (from, to, field) in [
+        ("count = 3", "count = 0", "timeline[0].count"),
+        ("count = 3", "count = 1000000000", "timeline[0].count"),
+        ("count = 3\n", "", "timeline[0].count"),
+        ("count = 3", "count = 3\nduration_s = 3", "timeline[0].duration_s"),
+    ] {
+        let e = err(&text.replace(from, to));
+        assert_eq!(e.field(), Some(field), "{to}: {e}");
+    }
+    let empty = ops(
+        "[[timeline]]\naction = \"repeat\"\ncount = 2\n\n[[timeline]]\naction = \"wait\"\nduration_s = 1\n",
+    );
+    assert_eq!(err(&empty).field(), Some("timeline[0].steps"));
+}
+
+#[test]
+fn time_tags_and_prompts() {
+    let text = ops("[[timeline]]\naction = \"prompt\"\ntext = \"stand by\"\n\n\
+         [[timeline]]\naction = \"drive\"\nat_s = 0.25\namplitude_mm = 5\nramp_s = 0.01\n\n\
+         [[timeline]]\naction = \"wait\"\nduration_s = 0.05\n");
+    let p = parse(&text).unwrap();
+    let s = p.schedule();
+    assert_eq!(
+        (s.events[0].kind, s.events[0].t_s, s.events[0].text.as_str()),
+        (TimelineEventKind::Prompt, 0.0, "stand by")
+    );
+    assert!((s.commands[0].t_s - 0.25).abs() < 1e-12);
+    assert!((s.timeline_end_s - 0.30).abs() < 1e-9);
+    let past = text.replace("at_s = 0.25", "at_s = 0.25\n").replace(
+        "duration_s = 0.05\n",
+        "duration_s = 0.05\n\n[[timeline]]\naction = \"stop_drive\"\nat_s = 0.1\n",
+    );
+    let e = err(&past);
+    assert_eq!(e.field(), Some("timeline[3].at_s"), "{e}");
+    assert!(e.to_string().contains("already at t = 0.3"), "{e}");
+    let e = err(&text.replace("text = \"stand by\"", "text = \" \""));
+    assert_eq!(e.field(), Some("timeline[0].text"));
+    let e = err(&text.replace("text = \"stand by\"", "duration_s = 1"));
+    assert_eq!(e.field(), Some("timeline[0].duration_s"), "{e}");
+}
+
+#[test]
+fn the_schedule_follows_the_seed_of_the_g_jitter() {
+    // With jitter near the threshold the injection depends on the seed's jitter: a run with
+    // --seed S follows the schedule of the same protocol with `seed = S`.
+    let wait = WAIT_INJECTION
+        .replace("threshold_g = 0.1", "threshold_g = 0.03")
+        .replace("hold_s = 0.01", "hold_s = 0.02\non_timeout = \"continue\"");
+    let text = ops(&format!("{wait}\n{DRIVE_AND_WAIT}"))
+        .replace("jitter_rms_g = 0.0", "jitter_rms_g = 0.02")
+        .replace("name = \"ops\"", "name = \"ops\"\nduration_s = 2");
+    let p = parse(&text).unwrap();
+    assert_eq!(&p.schedule_for_seed(p.seed()).unwrap(), p.schedule());
+    for seed in 2..6 {
+        let seeded =
+            parse(&text.replace("name = \"ops\"", &format!("name = \"ops\"\nseed = {seed}"))).unwrap();
+        assert_eq!(&p.schedule_for_seed(seed).unwrap(), seeded.schedule(), "seed {seed}");
+    }
+}

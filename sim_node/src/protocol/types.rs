@@ -47,7 +47,8 @@ impl Default for EngineSettings {
 
 /// `[recording]`: which streams are recorded and at what rates. Defaults are the twin's
 /// (docs/ICD.md): accelerometers 10 kHz, force sensors 100 kHz, two cameras at 100 fps,
-/// 256 × 512 px, science telemetry 10 Hz, drive state 100 Hz, 1 MiB MCAP chunks.
+/// 256 × 512 px, science telemetry 10 Hz, drive state 100 Hz, `/clock`, piston states and
+/// gravity 1 kHz, 1 MiB MCAP chunks.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RecordingOptions {
     /// Record the two piston-shaft accelerometers.
@@ -87,6 +88,12 @@ pub struct RecordingOptions {
     /// Longest wall time an MCAP chunk stays open (s), so that a crash loses at most that
     /// much; 0: chunks close by size only (byte-identical files between runs).
     pub chunk_wall_s: f64,
+    /// `/clock` rate (Hz).
+    pub clock_rate_hz: f64,
+    /// Each piston's state rate (Hz).
+    pub piston_state_rate_hz: f64,
+    /// Gravity rate (Hz).
+    pub gravity_rate_hz: f64,
 }
 
 impl Default for RecordingOptions {
@@ -109,6 +116,9 @@ impl Default for RecordingOptions {
             grains_rate_hz: 100.0,
             chunk_size_kib: 1024,
             chunk_wall_s: 1.0,
+            clock_rate_hz: 1000.0,
+            piston_state_rate_hz: 1000.0,
+            gravity_rate_hz: 1000.0,
         }
     }
 }
@@ -145,20 +155,85 @@ pub enum StepAction {
         /// Ramp (s).
         ramp_s: f64,
     },
+    /// An operator prompt: published on `<ns>/protocol/events` (kind `PROMPT`) and recorded;
+    /// it does not advance the timeline.
+    Prompt {
+        /// What the operator is told.
+        text: String,
+    },
+    /// Advance the timeline until `condition` holds, at most `timeout_s`.
+    WaitUntil {
+        /// What is waited for.
+        condition: Condition,
+        /// Longest wait (s), > 0.
+        timeout_s: f64,
+        /// What happens when the condition has not held by then.
+        on_timeout: OnTimeout,
+    },
 }
 
-/// One `[[timeline]]` step.
+/// A `wait_until` condition.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Condition {
+    /// The residual acceleration |g| stays below `threshold_mps2` for `hold_s` (a parabola's
+    /// injection: the 1.8 g pull-up has ended and microgravity holds). Evaluated on the
+    /// gravity profile (a pure function of the seed and time) at every
+    /// [`CONDITION_GRID_S`](super::schedule::CONDITION_GRID_S) of simulated time.
+    GravityBelow {
+        /// Threshold on |g| (m/s²), > 0 (the file gives `threshold_g`, in g).
+        threshold_mps2: f64,
+        /// How long |g| must stay below it (s), ≥ 0.
+        hold_s: f64,
+    },
+}
+
+impl Condition {
+    /// The condition in words.
+    pub fn describe(&self) -> String {
+        match self {
+            Condition::GravityBelow { threshold_mps2, hold_s } => format!(
+                "|g| < {:.4} g for {hold_s} s",
+                threshold_mps2 / crate::instrument::gravity::STANDARD_GRAVITY_MPS2
+            ),
+        }
+    }
+}
+
+/// What a `wait_until` does when its condition has not held by its timeout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OnTimeout {
+    /// The protocol cannot run as written: `check` and `run` refuse it.
+    Fail,
+    /// The timeline goes on at the timeout (event `WAIT_TIMED_OUT`).
+    Continue,
+}
+
+/// One step of the expanded timeline: a `[[timeline]]` entry, or one repetition of a step
+/// inside a `repeat` block.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TimelineStep {
     /// Optional label (used as the step name of protocol events).
     pub label: Option<String>,
     /// The action.
     pub action: StepAction,
+    /// Absolute time tag (s): the step starts at this simulated time (`at_s`).
+    pub at_s: Option<f64>,
+    /// Where the step is in the file: `timeline[2]`, or `timeline[3].steps[1]` inside a
+    /// `repeat` block (the field path of its errors).
+    pub path: String,
+    /// Inside `repeat` blocks: the repetition, `" [k/n]"` per enclosing block (empty
+    /// outside), appended to the step's name.
+    pub repetition: String,
 }
 
 impl TimelineStep {
-    /// The label, or a short description of the action.
+    /// The label, or a short description of the action, with the repetition inside a
+    /// `repeat` block.
     pub fn name(&self) -> String {
+        format!("{}{}", self.base_name(), self.repetition)
+    }
+
+    fn base_name(&self) -> String {
         if let Some(l) = &self.label {
             return l.clone();
         }
@@ -170,6 +245,10 @@ impl TimelineStep {
             }
             StepAction::Wait { duration_s } => format!("wait {duration_s} s"),
             StepAction::StopDrive { piston, ramp_s } => format!("stop {}, ramp {ramp_s} s", piston.name()),
+            StepAction::Prompt { .. } => "operator prompt".to_string(),
+            StepAction::WaitUntil { condition, timeout_s, .. } => {
+                format!("wait until {} (at most {timeout_s} s)", condition.describe())
+            }
         }
     }
 }

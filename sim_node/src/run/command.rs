@@ -9,7 +9,7 @@ use msgs::spacegrains_msgs::ProtocolEvent;
 use crate::bus::Fanout;
 use crate::instrument::drive::DriveCommand;
 use crate::instrument::Instrument;
-use crate::protocol::{Protocol, ScheduledCommand};
+use crate::protocol::{Protocol, Schedule, ScheduledCommand, TimelineEventKind};
 use crate::record::ProtocolEventOut;
 
 /// One of the protocol's own commands that the twin refused: the run does not follow its
@@ -18,8 +18,10 @@ use crate::record::ProtocolEventOut;
 pub struct RefusedCommand {
     /// Command id.
     pub id: u32,
-    /// Zero-based timeline step that issued it.
+    /// Zero-based timeline step that issued it (repeat blocks unrolled).
     pub step_index: usize,
+    /// Where that step is in the file (`timeline[2]`, `timeline[3].steps[1]`).
+    pub step_path: String,
     /// The step's name.
     pub step_name: String,
     /// Where the step is in the protocol file (`file:line:column`).
@@ -34,8 +36,8 @@ impl fmt::Display for RefusedCommand {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "the twin refused the protocol's command {} (timeline[{}] '{}', {}) at t = {:.6} s: {}",
-            self.id, self.step_index, self.step_name, self.location, self.t_s, self.reason
+            "the twin refused the protocol's command {} ({} '{}', {}) at t = {:.6} s: {}",
+            self.id, self.step_path, self.step_name, self.location, self.t_s, self.reason
         )
     }
 }
@@ -48,14 +50,34 @@ pub fn describe_command(c: &ScheduledCommand) -> String {
         format!("ramp {} s", c.ramp_s)
     };
     format!(
-        "t = {:.3} s  command {} (timeline[{}]): drive {} A = {} m, f = {} Hz, {ramp}",
+        "t = {:.3} s  command {} ({}): drive {} A = {} m, f = {} Hz, {ramp}",
         c.t_s,
         c.id,
-        c.step_index,
+        c.step_path,
         c.piston.name(),
         c.amplitude_m,
         c.frequency_hz
     )
+}
+
+/// The schedule in words, in time order (ties in timeline order): each command as
+/// [`describe_command`] gives it, and each prompt and wait (`check` prints them).
+pub fn describe_timeline(schedule: &Schedule) -> Vec<String> {
+    let commands = schedule.commands.iter().map(|c| (c.t_s, c.step_index, 1, describe_command(c)));
+    let events = schedule.events.iter().map(|e| {
+        let what = match e.kind {
+            TimelineEventKind::Prompt => "prompt",
+            TimelineEventKind::WaitStarted => "wait",
+            TimelineEventKind::WaitMet => "condition held",
+            TimelineEventKind::WaitTimedOut => "timed out",
+            TimelineEventKind::FaultStarted => "fault",
+            TimelineEventKind::FaultEnded => "fault cleared",
+        };
+        (e.t_s, e.step_index, 0, format!("t = {:.3} s  {what} ({}): {}", e.t_s, e.name, e.text))
+    });
+    let mut all: Vec<(f64, usize, u8, String)> = commands.chain(events).collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    all.into_iter().map(|(.., line)| line).collect()
 }
 
 /// Applies one of `proto`'s scheduled commands now: the ack and a protocol event go to
@@ -88,8 +110,9 @@ pub fn apply_scheduled(
     Ok(Err(RefusedCommand {
         id: c.id,
         step_index: c.step_index,
+        step_path: c.step_path.clone(),
         step_name: proto.timeline().get(c.step_index).map(|s| s.name()).unwrap_or_default(),
-        location: proto.locate(&format!("timeline[{}]", c.step_index)).to_string(),
+        location: proto.locate(&c.step_path).to_string(),
         t_s: inst.time_s(),
         reason: ack.reason,
     }))

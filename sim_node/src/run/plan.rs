@@ -7,11 +7,13 @@ use anyhow::{Context, Result};
 use granular::{build_engine, AccelerationField, Engine, EngineKind, Fidelity, SimConfig};
 use msgs::catalogue::{Catalogue, Direction, TopicKey};
 
+use super::faults::FaultedGravity;
 use crate::bus::Pace;
 use crate::instrument::camera::CameraConfig;
 use crate::instrument::gravity::GravityProfile;
 use crate::instrument::InstrumentConfig;
-use crate::protocol::Protocol;
+use crate::mission::MissionEpoch;
+use crate::protocol::{Protocol, Schedule};
 
 /// What the command line may change of a protocol's run (`None`: the protocol's own, or the
 /// default).
@@ -29,6 +31,8 @@ pub struct RunOptions {
     pub on_bus: bool,
     /// Stop at this simulated time instead of the protocol's end (s).
     pub until_s: Option<f64>,
+    /// Mission epoch (`--epoch`); overrides the protocol's `epoch`.
+    pub epoch: Option<MissionEpoch>,
 }
 
 /// A protocol's run, resolved: everything needed to build the engine, the instrument and the
@@ -36,6 +40,10 @@ pub struct RunOptions {
 pub struct RunPlan {
     /// The checked protocol.
     pub protocol: Protocol,
+    /// The protocol's timeline expanded for this run's seed: drive commands and protocol
+    /// events at their times ([`Protocol::schedule_for_seed`]); what `run` follows and
+    /// `check` prints.
+    pub schedule: Schedule,
     /// The engine configuration (nominal drive, chosen fidelity and seed).
     pub config: SimConfig,
     /// The engine that runs it.
@@ -50,6 +58,14 @@ pub struct RunPlan {
     pub gravity: GravityProfile,
     /// The instrument's configuration from `[recording]` and the protocol's motor envelope.
     pub instrument: InstrumentConfig,
+    /// Mission time: the UTC instant of simulated t = 0, as nanoseconds since the Unix epoch
+    /// ([`MissionEpoch::unix_ns`]). Every stamp, `/clock`, and every MCAP log and publish
+    /// time of the run is this epoch plus simulated time; mission time of simulated `t_s` is
+    /// [`MissionEpoch::stamp_ns`]. From `--epoch` ([`RunOptions::epoch`]), else the
+    /// protocol's `epoch`, else [`MissionEpoch::UNIX`] (stamps are simulated time, as before
+    /// mission time existed). Consumers that translate simulated time to on-board time (the
+    /// PUS gateway) read it here.
+    pub mission_epoch: MissionEpoch,
 }
 
 impl std::fmt::Debug for RunPlan {
@@ -59,6 +75,7 @@ impl std::fmt::Debug for RunPlan {
             .field("engine", &self.engine)
             .field("pace", &self.pace)
             .field("duration_s", &self.duration_s)
+            .field("mission_epoch", &self.mission_epoch.to_string())
             .finish_non_exhaustive()
     }
 }
@@ -74,12 +91,26 @@ impl RunPlan {
             Pace::Max => EngineKind::Dem,
         });
         let config = protocol.sim_config(options.fidelity, options.seed)?;
+        let schedule = protocol.schedule_for_seed(config.seed)?;
         let gravity = protocol.gravity_settings().clone();
         gravity.build(config.seed).context("[gravity]")?;
         let duration_s = options.until_s.map_or(protocol.duration_s(), |t| t.min(protocol.duration_s()));
         let instrument = instrument_config(&protocol);
+        let mission_epoch = options.epoch.or(protocol.epoch()).unwrap_or(MissionEpoch::UNIX);
+        if !mission_epoch.covers(duration_s) {
+            // A stamp past int32 seconds would saturate: the recording would lie about time.
+            let why = format!(
+                "the run ends after 2038-01-19T03:14:07Z, the last time a ROS 2 stamp can carry \
+                 (builtin_interfaces/Time counts int32 seconds): epoch {mission_epoch} + {duration_s} s"
+            );
+            return Err(match (options.epoch, protocol.epoch()) {
+                (None, Some(_)) => protocol.refusal("epoch", why).into(),
+                _ => anyhow::anyhow!("--epoch: {why}"),
+            });
+        }
         Ok(RunPlan {
             protocol,
+            schedule,
             config,
             engine,
             pace,
@@ -87,6 +118,7 @@ impl RunPlan {
             duration_s,
             gravity,
             instrument,
+            mission_epoch,
         })
     }
 
@@ -105,11 +137,15 @@ impl RunPlan {
         build_engine(self.engine, self.config.clone()).context("placing the grains")
     }
 
-    /// The gravity field twice: one for the engine, one for the gravity topic.
+    /// The gravity field twice: one for the engine, one for the gravity topic; with the
+    /// protocol's gravity faults (g spikes, jitter bursts) added, so that the grains feel what
+    /// the topic reports.
     pub fn gravity_fields(&self) -> Result<[Box<dyn AccelerationField>; 2]> {
         let seed = self.config.seed;
         let field = || -> Result<Box<dyn AccelerationField>> {
-            Ok(Box::new(self.gravity.build(seed).context("[gravity]")?))
+            let profile: Box<dyn AccelerationField> =
+                Box::new(self.gravity.build(seed).context("[gravity]")?);
+            FaultedGravity::wrap(profile, &self.schedule.faults, seed)
         };
         Ok([field()?, field()?])
     }
@@ -136,7 +172,8 @@ impl RunPlan {
     }
 
     /// The recording's `spacegrains` metadata: protocol, seed, engine, fidelity, software
-    /// version, the cell's fixed dimensions (for 3-D views) and the pace.
+    /// version, the cell's fixed dimensions (for 3-D views), the pace and, when one is set,
+    /// the mission epoch (`mission_epoch`, RFC 3339 UTC, and `mission_epoch_unix_ns`).
     pub fn metadata(&self, protocol_file: &str) -> BTreeMap<String, String> {
         let cell = &self.config.cell;
         let mut meta = BTreeMap::new();
@@ -153,6 +190,12 @@ impl RunPlan {
         put("cell_piston_gap_m", cell.piston_gap_m.to_string());
         put("cell_motion", format!("{:?}", cell.motion));
         put("pace", self.pace.name().into());
+        // Only with an epoch, so that a run without one writes the metadata it always did: a
+        // recording without the key is stamped from the Unix epoch.
+        if !self.mission_epoch.is_unix() {
+            put("mission_epoch", self.mission_epoch.to_string());
+            put("mission_epoch_unix_ns", self.mission_epoch.unix_ns().to_string());
+        }
         meta
     }
 }
@@ -176,5 +219,8 @@ fn instrument_config(protocol: &Protocol) -> InstrumentConfig {
     icfg.rates.science_hz = on(rec.science, rec.science_rate_hz);
     icfg.rates.drive_state_hz = on(rec.drive_state, rec.drive_state_rate_hz);
     icfg.rates.grains_hz = on(rec.grains, rec.grains_rate_hz);
+    icfg.rates.clock_hz = rec.clock_rate_hz;
+    icfg.rates.piston_state_hz = rec.piston_state_rate_hz;
+    icfg.rates.gravity_hz = rec.gravity_rate_hz;
     icfg
 }

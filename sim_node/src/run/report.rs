@@ -74,6 +74,7 @@ pub fn run_report(
                 "commands_max_per_poll": commands.max_per_poll,
             })
         }),
+        mission_epoch: (!plan.mission_epoch.is_unix()).then(|| plan.mission_epoch.to_string()),
         transports,
     }
 }

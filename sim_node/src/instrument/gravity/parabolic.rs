@@ -46,9 +46,20 @@ pub struct ParabolicFlightProfile {
     pub pullout_g: f64,
     /// Pull-out duration (s). Default 20 (ESA: "almost twice normal gravity … for around 20 s").
     pub pullout_s: f64,
-    /// Level flight at 1 g between two parabolas (s). Default 100 (twin's assumption; real
-    /// flights group parabolas in sets with longer breaks, not modelled).
+    /// Level flight at 1 g between two parabolas of a set (s). Default 100 (twin's
+    /// assumption).
     pub level_1g_s: f64,
+    /// Parabolas per set (0, the default: no sets, every pause is `level_1g_s`). A310 flights
+    /// fly their parabolas in sets of 5 with longer breaks between sets (DLR, "Parabolic
+    /// flights with the A310 ZERO-G"; Novespace), after a first parabola flown alone.
+    pub parabolas_per_set: u32,
+    /// Parabolas of the first set (default: `parabolas_per_set`; 1 on an A310 flight, whose
+    /// first parabola is flown alone).
+    pub first_set_parabolas: Option<u32>,
+    /// Level flight at 1 g between two sets (s), instead of `level_1g_s`. Default 300
+    /// (about 5 min, as DLR and Novespace describe; the twin's reading, no exact figure
+    /// published).
+    pub set_break_1g_s: f64,
     /// Direction of the field in the cell frame when the aircraft's apparent gravity acts
     /// (normalised on build). Default `[0, 0, −1]`: cell upright, z towards the cabin ceiling.
     pub g_direction: [f64; 3],
@@ -67,21 +78,38 @@ impl Default for ParabolicFlightProfile {
             pullout_g: 1.8,
             pullout_s: 20.0,
             level_1g_s: 100.0,
+            parabolas_per_set: 0,
+            first_set_parabolas: None,
+            set_break_1g_s: 300.0,
             g_direction: [0.0, 0.0, -1.0],
         }
     }
 }
 
 impl ParabolicFlightProfile {
+    /// Whether parabola `k` (zero-based, k > 0) is the first of a set.
+    fn starts_a_set(&self, k: u32) -> bool {
+        let per_set = self.parabolas_per_set;
+        if per_set == 0 {
+            return false;
+        }
+        let first = self.first_set_parabolas.unwrap_or(per_set);
+        k == first || (k > first && (k - first) % per_set == 0)
+    }
+
     pub(super) fn build(&self, seed: u64) -> Result<GravityTimeline, GravityError> {
         if self.parabolas == 0 {
             return Err(ConfigError::new("parabolic_flight.parabolas", 0.0, "must be ≥ 1").into());
+        }
+        if self.first_set_parabolas == Some(0) {
+            return Err(ConfigError::new("parabolic_flight.first_set_parabolas", 0.0, "must be ≥ 1").into());
         }
         for (f, v) in [
             ("parabolic_flight.lead_in_1g_s", self.lead_in_1g_s),
             ("parabolic_flight.pullup_s", self.pullup_s),
             ("parabolic_flight.pullout_s", self.pullout_s),
             ("parabolic_flight.level_1g_s", self.level_1g_s),
+            ("parabolic_flight.set_break_1g_s", self.set_break_1g_s),
             ("parabolic_flight.pullup_g", self.pullup_g),
             ("parabolic_flight.pullout_g", self.pullout_g),
         ] {
@@ -99,7 +127,8 @@ impl ParabolicFlightProfile {
         b.push(FlightPhase::OneG, 0, self.lead_in_1g_s, Shape::Constant(dir), false);
         for k in 0..self.parabolas {
             if k > 0 {
-                b.push(FlightPhase::OneG, 0, self.level_1g_s, Shape::Constant(dir), false);
+                let pause = if self.starts_a_set(k) { self.set_break_1g_s } else { self.level_1g_s };
+                b.push(FlightPhase::OneG, 0, pause, Shape::Constant(dir), false);
             }
             b.push(FlightPhase::PullUp, k, self.pullup_s, Shape::Constant(dir * self.pullup_g), false);
             b.push(

@@ -57,6 +57,32 @@ fn parabola_levels_and_phase_timing() -> Result<(), GravityError> {
 }
 
 #[test]
+fn an_a310_flight_flies_its_parabolas_in_sets_with_longer_breaks() -> Result<(), GravityError> {
+    // The first parabola alone, then six sets of five: 1 min within a set, 5 min between sets.
+    let p = ParabolicFlightProfile {
+        parabolas_per_set: 5,
+        first_set_parabolas: Some(1),
+        level_1g_s: 60.0,
+        set_break_1g_s: 300.0,
+        ..ParabolicFlightProfile::default()
+    };
+    let tl = GravityProfile::ParabolicFlight(p).build(1)?;
+    assert_eq!(tl.duration_s(), Some(10.0 + 31.0 * 62.0 + 24.0 * 60.0 + 6.0 * 300.0));
+    let starts: Vec<f64> =
+        tl.segments().iter().filter(|s| s.phase == FlightPhase::PullUp).map(|s| s.start_s).collect();
+    let gaps: Vec<f64> = starts.windows(2).map(|w| w[1] - w[0] - 62.0).collect();
+    assert_eq!(gaps.len(), 30);
+    for (k, gap) in gaps.iter().enumerate() {
+        // Parabola k + 1 starts a set when k + 1 = 1, 6, 11, …
+        let want = if k % 5 == 0 { 300.0 } else { 60.0 };
+        assert!((gap - want).abs() < 1e-9, "before parabola {}: {gap} s", k + 2);
+    }
+    let bad = ParabolicFlightProfile { first_set_parabolas: Some(0), ..p };
+    assert!(GravityProfile::ParabolicFlight(bad).build(1).is_err());
+    Ok(())
+}
+
+#[test]
 fn jitter_rms_matches_over_a_long_window() -> Result<(), GravityError> {
     let iss = IssProfile { jitter_rms_mps2: 1e-3, jitter_band_hz: [0.1, 10.0], ..IssProfile::default() };
     let tl = GravityProfile::Iss(iss).build(42)?;

@@ -294,3 +294,72 @@ impl AccelerationField for FaultedGravity {
         g
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use msgs::rosgraph_msgs::Clock;
+
+    use crate::bus::tests::setup;
+    use crate::protocol::Protocol;
+    use crate::run::{execute, RunMonitor, RunOptions, RunPlan};
+
+    struct Quiet;
+    impl RunMonitor for Quiet {}
+
+    /// `/clock` stamps (ns) the bus carried and the recording holds, for a run with `fault`.
+    fn clocks(tag: &str, fault: &str) -> (Vec<i64>, Vec<i64>, u64, u64) {
+        let text = format!(
+            "name = \"link\"\n[cell]\npreset = \"space_grains_main\"\ngrains = 30\n[engine]\nfidelity = \"fast\"\n\
+             [recording]\ncameras = false\ngrains = false\nchunk_wall_s = 0\n\
+             [[timeline]]\naction = \"wait\"\nduration_s = 0.05\n\n[[faults]]\n{fault}\nat_s = 0.02\nduration_s = 0.01\n"
+        );
+        let plan = RunPlan::new(Protocol::from_toml_str(&text, "link.toml").unwrap(), &RunOptions::default())
+            .unwrap();
+        let (_, mut fan, seen, path) = setup(tag);
+        let outcome = execute(&plan, plan.build_engine().unwrap(), &mut fan, &mut Quiet);
+        assert!(outcome.error.is_none(), "{:?}", outcome.error);
+        let (dropped, held) = (fan.link().dropped, fan.link().held_total);
+        fan.shutdown(std::time::Duration::from_millis(10));
+        fan.recording_mut().finish().unwrap();
+        let stamp = |cdr: &[u8]| {
+            let c: Clock = msgs::decode_cdr(cdr).unwrap();
+            i64::from(c.clock.sec) * 1_000_000_000 + i64::from(c.clock.nanosec)
+        };
+        let bus: Vec<i64> = seen
+            .lock()
+            .unwrap()
+            .published
+            .iter()
+            .filter(|(t, _)| t == "/clock")
+            .map(|(_, c)| stamp(c))
+            .collect();
+        let bytes = std::fs::read(&path).unwrap();
+        let recorded: Vec<i64> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == "/clock")
+            .map(|m| stamp(&m.data))
+            .collect();
+        let _ = std::fs::remove_file(path); // a temporary file
+        (bus, recorded, dropped, held)
+    }
+
+    #[test]
+    fn a_lost_link_drops_or_queues_the_bus_only_and_a_slow_one_holds_in_order() {
+        let inside = |t: &i64| (20_000_000..30_000_000).contains(t);
+        let (bus, recorded, dropped, held) = clocks("los-drop", "kind = \"loss_of_signal\"");
+        assert_eq!(recorded.len(), 50, "the recording keeps every message");
+        assert!(recorded.iter().any(inside));
+        assert_eq!(bus, recorded.iter().copied().filter(|t| !inside(t)).collect::<Vec<_>>());
+        assert!(dropped > 10 && held == 0, "{dropped} {held}");
+
+        let (bus, recorded, dropped, held) = clocks("los-queue", "kind = \"loss_of_signal\"\nqueue = true");
+        assert_eq!(bus, recorded, "queued and sent when the link returns, in order");
+        assert!(dropped == 0 && held > 10, "{dropped} {held}");
+
+        let (bus, recorded, dropped, held) = clocks("delay", "kind = \"bus_delay\"\ndelay_s = 0.005");
+        assert_eq!(bus, recorded);
+        assert!(dropped == 0 && held > 10, "{dropped} {held}");
+    }
+}

@@ -93,16 +93,15 @@ pub fn encode(out: &Output, e: MissionEpoch) -> Result<Vec<(TopicKey, f64, Vec<u
             encode_samples(e, *source, *t_s, *first_t_s, *rate_hz, samples)?.into_iter().collect()
         }
         Output::PistonState { piston: p, t_s, z_m, v_mps, a_cmd_mps2, grain_force_n, injected_power_w } => {
-            vec![encode_piston_state(
-                e,
-                *p,
-                *t_s,
-                *z_m,
-                *v_mps,
-                *a_cmd_mps2,
-                *grain_force_n,
-                *injected_power_w,
-            )?]
+            let state = PistonState {
+                header: header(e, *t_s, "cell"),
+                position_m: *z_m,
+                velocity_m_s: *v_mps,
+                commanded_acceleration_m_s2: *a_cmd_mps2,
+                grain_force_n: *grain_force_n,
+                injected_power_w: *injected_power_w,
+            };
+            vec![message(TopicKey::PistonState(piston(*p)), *t_s, &state)?]
         }
         Output::WallForce { wall: w, t_s, force_n } => {
             encode_wall_force(e, *w, *t_s, force_n)?.into_iter().collect()
@@ -198,28 +197,6 @@ fn encode_samples(
         samples: samples.to_vec(),
     };
     message(key, t_s, &msg).map(Some)
-}
-
-/// A piston's kinematics and the grains' action on it (PistonState).
-fn encode_piston_state(
-    e: MissionEpoch,
-    p: Piston,
-    t_s: f64,
-    z_m: f64,
-    v_mps: f64,
-    a_cmd_mps2: f64,
-    grain_force_n: f64,
-    injected_power_w: f64,
-) -> Result<Encoded> {
-    let msg = PistonState {
-        header: header(e, t_s, "cell"),
-        position_m: z_m,
-        velocity_m_s: v_mps,
-        commanded_acceleration_m_s2: a_cmd_mps2,
-        grain_force_n,
-        injected_power_w,
-    };
-    message(TopicKey::PistonState(piston(p)), t_s, &msg)
 }
 
 /// A wall's mean force (WrenchStamped); `None` for a wall without a sensor topic.

@@ -89,7 +89,7 @@ fn a_wait_until_protocol_waits_for_the_injection_and_goes_on_at_the_right_time()
             t if (20_000_000..49_900_000).contains(&t) => {
                 assert!((norm - 1.8 * G0).abs() < 1e-9, "{t}: {norm}")
             }
-            t if t >= 50_100_000 && t < 250_000_000 => assert!(norm < 0.1 * G0, "{t}: {norm}"),
+            t if (50_100_000..250_000_000).contains(&t) => assert!(norm < 0.1 * G0, "{t}: {norm}"),
             _ => {}
         }
     }
@@ -222,7 +222,7 @@ fn cases() -> Vec<Case> {
             toml: "kind = \"camera_freeze\"\ntarget = \"b\"",
             affected: &["/spacegrains/camera/b/image_raw"],
             visible: |b, n| {
-                let last = b.iter().filter(|m| m.log_time < START_NS).next_back().unwrap();
+                let last = b.iter().rfind(|m| m.log_time < START_NS).unwrap();
                 let img = |m: &Message| msgs::decode_cdr::<Image>(&m.data).unwrap().data;
                 paired(b, n).try_for_each(|(_, n)| {
                     require(img(n) == img(last), || format!("frame at {} moves", n.log_time))
@@ -423,4 +423,18 @@ fn the_31_parabola_flight_runs_at_max_pace_on_the_event_engine_and_its_checks_pa
     {
         assert!((got - want).abs() < 1e-3, "injection at {got} s, expected {want} s");
     }
+}
+
+#[test]
+fn every_operations_protocol_passes_check() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/protocols/operations");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let o = Command::new(SIM_NODE).arg("check").arg(&path).output().unwrap();
+        assert!(o.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&o.stderr));
+        names.push(path.file_name().unwrap().to_string_lossy().to_string());
+    }
+    names.sort();
+    assert_eq!(names, ["fault-drill.toml", "iss-session-los.toml", "parabolic-flight-31.toml"]);
 }

@@ -94,7 +94,7 @@ impl ParabolicFlightProfile {
             return false;
         }
         let first = self.first_set_parabolas.unwrap_or(per_set);
-        k == first || (k > first && (k - first) % per_set == 0)
+        k == first || (k > first && (k - first).is_multiple_of(per_set))
     }
 
     pub(super) fn build(&self, seed: u64) -> Result<GravityTimeline, GravityError> {

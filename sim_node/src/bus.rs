@@ -367,7 +367,7 @@ impl Fanout {
 impl OutputSink for Fanout {
     fn output(&mut self, out: Output) -> Result<()> {
         let is_diag = matches!(out, Output::Diagnostics { .. });
-        for (key, t_s, bytes) in encode(&out, self.mcap.epoch())? {
+        for (key, t_s, bytes) in encode(&out, self.mcap.stamp_epoch(out.t_s()))? {
             if is_diag {
                 let bytes = self.diagnostics_with_extras(&bytes)?;
                 self.send(key, t_s, &bytes)?;
@@ -470,7 +470,7 @@ pub fn service_commands(inst: &mut Instrument, fan: &mut Fanout) -> Result<usize
                         id: ack.id,
                         accepted: ack.accepted,
                         reason: ack.reason.clone(),
-                        effective_time: ros_time(fan.mcap.epoch(), ack.effective_t_s),
+                        effective_time: ros_time(fan.mcap.stamp_epoch(ack.received_t_s), ack.effective_t_s),
                     };
                     let bytes = msgs::encode_cdr(&resp)?;
                     fan.transports[i]

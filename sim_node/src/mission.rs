@@ -94,6 +94,13 @@ impl MissionEpoch {
             .ok_or_else(|| bad("after 2038-01-19T03:14:07Z, the last ROS 2 stamp (int32 seconds)"))
     }
 
+    /// The epoch of an instrument whose clock is off by `offset_ns` (a clock jump): its
+    /// stamps are this epoch's plus the offset. Only for stamping; it may lie outside the
+    /// range [`MissionEpoch::parse`] accepts.
+    pub fn shifted(self, offset_ns: i64) -> MissionEpoch {
+        MissionEpoch { unix_ns: self.unix_ns.saturating_add(offset_ns) }
+    }
+
     /// Nanoseconds since the Unix epoch.
     pub fn unix_ns(self) -> i64 {
         self.unix_ns

@@ -414,6 +414,9 @@ pub struct McapSink {
     taps: Vec<Box<dyn MessageTap>>,
     /// Mission epoch: log times and stamps are this plus simulated time.
     epoch: MissionEpoch,
+    /// The instrument's clock jumps (clock-jump faults): (start s, end s, offset ns), added to
+    /// the stamps of its outputs produced in the window, never to the log times.
+    clock_jumps: Vec<(f64, f64, i64)>,
 }
 
 impl std::fmt::Debug for McapSink {
@@ -459,6 +462,7 @@ impl McapSink {
             last_t: HashMap::new(),
             taps: Vec::new(),
             epoch: MissionEpoch::UNIX,
+            clock_jumps: Vec::new(),
         })
     }
 
@@ -471,6 +475,20 @@ impl McapSink {
     /// The mission epoch of the recording's times.
     pub fn epoch(&self) -> MissionEpoch {
         self.epoch
+    }
+
+    /// Sets the instrument's clock jumps: `(start_s, end_s, offset_s)`; an output produced in
+    /// `start_s ≤ t < end_s` is stamped `offset_s` off (its log time is not).
+    pub fn set_clock_jumps(&mut self, jumps: &[(f64, f64, f64)]) {
+        self.clock_jumps = jumps.iter().map(|&(a, b, off)| (a, b, (off * 1e9).round() as i64)).collect();
+    }
+
+    /// The epoch the instrument's outputs of time `t_s` are stamped from: the mission epoch,
+    /// shifted by the clock jumps in force then.
+    pub fn stamp_epoch(&self, t_s: f64) -> MissionEpoch {
+        let inside = |a: f64, b: f64| t_s >= a - 1e-9 && t_s < b - 1e-9;
+        let off = self.clock_jumps.iter().filter(|j| inside(j.0, j.1)).map(|j| j.2).sum();
+        self.epoch.shifted(off)
     }
 
     /// Adds a receiver of everything written from now on.
@@ -531,7 +549,7 @@ impl McapSink {
 
 impl OutputSink for McapSink {
     fn output(&mut self, out: Output) -> Result<()> {
-        for (key, t_s, bytes) in encode(&out, self.epoch)? {
+        for (key, t_s, bytes) in encode(&out, self.stamp_epoch(out.t_s()))? {
             self.write(key, t_s, &bytes)?;
         }
         Ok(())

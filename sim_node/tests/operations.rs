@@ -376,6 +376,7 @@ fn a_bad_fault_is_refused_by_check_and_run_naming_the_field() {
             "faults[0].condition",
         ),
         ("kind = \"stuck_piston\"\nat_s = 0.01", "faults[0].kind"),
+        ("kind = \"clock_jump\"\noffset_s = -1.0\nat_s = 0.01", "faults[0].offset_s"),
     ] {
         let protocol = dir.path().join("bad-fault.toml");
         let dur = if toml.contains("duration_s") { "" } else { "\nduration_s = 0.01" };
@@ -437,4 +438,51 @@ fn every_operations_protocol_passes_check() {
     }
     names.sort();
     assert_eq!(names, ["fault-drill.toml", "iss-session-los.toml", "parabolic-flight-31.toml"]);
+}
+
+/// The stamp at the start of a payload (a Header's, or /clock's), in ns.
+fn first_stamp_ns(data: &[u8]) -> i64 {
+    let sec = i32::from_le_bytes(data[4..8].try_into().unwrap());
+    let nanosec = u32::from_le_bytes(data[8..12].try_into().unwrap());
+    i64::from(sec) * 1_000_000_000 + i64::from(nanosec)
+}
+
+#[test]
+fn a_clock_jump_moves_the_instruments_stamps_and_nothing_else() {
+    let dir = testkit::temp_dir!("clock-jump");
+    let base_toml = std::fs::read_to_string(test_protocol("ops-faults-base.toml")).unwrap();
+    let (_, _, base) = run(&test_protocol("ops-faults-base.toml"), &dir.path().join("base"), &[]);
+    let protocol = dir.path().join("ops-faults-base.toml");
+    let fault = "\n[[faults]]\nkind = \"clock_jump\"\noffset_s = 2.5\nat_s = 0.02\nduration_s = 0.015\n";
+    std::fs::write(&protocol, format!("{base_toml}{fault}")).unwrap();
+    let (code, err, new) = run(&protocol, &dir.path().join("jump"), &[]);
+    assert_eq!(code, 0, "{err}");
+    let mut jumped = 0;
+    for (topic, msgs_base) in &base {
+        if topic == "/spacegrains/protocol/events" || topic == "/diagnostics" {
+            continue;
+        }
+        let msgs_new = &new[topic];
+        assert_eq!(msgs_base.len(), msgs_new.len(), "{topic}");
+        for (b, n) in msgs_base.iter().zip(msgs_new) {
+            assert_eq!(b.log_time, n.log_time, "{topic}: the recorder's times keep the true time");
+            let shift = first_stamp_ns(&n.data) - first_stamp_ns(&b.data);
+            if inside(b) {
+                assert_eq!(shift, 2_500_000_000, "{topic} at {}", b.log_time);
+                jumped += 1;
+            } else if b.log_time >= END_NS + 1_000_000 {
+                assert_eq!(b.data, n.data, "{topic} at {}: back to the true time", b.log_time);
+            }
+        }
+    }
+    assert!(jumped > 100, "{jumped}");
+    // The announcements keep the true time.
+    let ev = events(&new);
+    let start = ev.iter().find(|(_, e)| e.kind == ProtocolEvent::FAULT_STARTED).unwrap();
+    assert_eq!(first_stamp_ns(&topics_data(&new, start.0)), start.0 as i64);
+}
+
+/// The payload of the protocol event logged at `t_ns`.
+fn topics_data(topics: &BTreeMap<String, Vec<Message>>, t_ns: u64) -> Vec<u8> {
+    topics["/spacegrains/protocol/events"].iter().find(|m| m.log_time == t_ns).unwrap().data.clone()
 }

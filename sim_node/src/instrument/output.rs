@@ -170,6 +170,28 @@ pub enum Output {
     },
 }
 
+impl Output {
+    /// When the output was produced (s): its time stamp (a batch's last sample, an
+    /// acknowledgement's receive time).
+    pub fn t_s(&self) -> f64 {
+        match self {
+            Output::Clock { t_s }
+            | Output::Grains { t_s, .. }
+            | Output::Accel { t_s, .. }
+            | Output::Samples { t_s, .. }
+            | Output::PistonState { t_s, .. }
+            | Output::WallForce { t_s, .. }
+            | Output::Impacts { t_s, .. }
+            | Output::CameraFrame { t_s, .. }
+            | Output::Gravity { t_s, .. }
+            | Output::DriveState { t_s, .. }
+            | Output::Diagnostics { t_s, .. } => *t_s,
+            Output::Ack(a) => a.received_t_s,
+            Output::Science(s) => s.t_s,
+        }
+    }
+}
+
 /// Where a sample batch comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SampleSource {

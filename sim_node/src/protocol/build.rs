@@ -341,6 +341,14 @@ pub(crate) fn attach_faults(
                 format!("the fault lasts from t = {start_s} s to {end_s} s, after the protocol's end at {duration_s} s"),
             ));
         }
+        if let faults::FaultKind::ClockJump { offset_s } = f.kind {
+            if start_s + offset_s < 0.0 {
+                return Err(o.refused(
+                    &format!("{}.offset_s", f.path),
+                    format!("a jump of {offset_s} s at t = {start_s} s would stamp before the epoch"),
+                ));
+            }
+        }
         schedule.faults.push(ScheduledFault { index, fault: f.clone(), start_s, end_s });
     }
     schedule.add_fault_events();

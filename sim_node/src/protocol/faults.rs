@@ -108,6 +108,13 @@ pub enum FaultKind {
         /// Delay (s).
         delay_s: f64,
     },
+    /// The instrument's clock is off by `offset_s`: every stamp it writes (headers, `/clock`,
+    /// sample and impact times) jumps by it, and back at the fault's end. The recorder's log
+    /// times, the bus's source times and the protocol's own events keep the true time.
+    ClockJump {
+        /// Jump (s), either sign.
+        offset_s: f64,
+    },
 }
 
 /// A piston, as a fault names it.
@@ -167,6 +174,7 @@ impl FaultKind {
             FaultKind::JitterBurst { .. } => "jitter_burst",
             FaultKind::LossOfSignal { .. } => "loss_of_signal",
             FaultKind::BusDelay { .. } => "bus_delay",
+            FaultKind::ClockJump { .. } => "clock_jump",
         }
     }
 
@@ -191,6 +199,7 @@ impl FaultKind {
             }
             FaultKind::GSpike { .. } | FaultKind::JitterBurst { .. } => "gravity".into(),
             FaultKind::LossOfSignal { .. } | FaultKind::BusDelay { .. } => "the bus".into(),
+            FaultKind::ClockJump { .. } => "the instrument's clock".into(),
         }
     }
 }
@@ -315,7 +324,8 @@ pub(super) fn build_fault(o: &Origin, i: usize, f: &RawFault, rec: &RecordingOpt
         FaultKindName::GSpike
         | FaultKindName::JitterBurst
         | FaultKindName::LossOfSignal
-        | FaultKindName::BusDelay => untargeted(o, &p, f, &what, takes)?,
+        | FaultKindName::BusDelay
+        | FaultKindName::ClockJump => untargeted(o, &p, f, &what, takes)?,
     };
     let start = start(o, &p, f)?;
     let d = required(o, &path("duration_s"), &what, f.duration_s)?;
@@ -361,6 +371,17 @@ fn untargeted(
             takes(&["queue"])?;
             FaultKind::LossOfSignal { queue: f.queue.unwrap_or(false) }
         }
+        FaultKindName::ClockJump => {
+            takes(&["offset_s"])?;
+            let v = finite(o, &path("offset_s"), required(o, &path("offset_s"), what, f.offset_s)?)?;
+            if v == 0.0 || v.abs() > MAX_CLOCK_JUMP_S {
+                return Err(o.refused(
+                    &path("offset_s"),
+                    format!("must be non-zero and at most {MAX_CLOCK_JUMP_S} s either way (got {v})"),
+                ));
+            }
+            FaultKind::ClockJump { offset_s: v }
+        }
         _ => {
             takes(&["delay_s"])?;
             let d = required(o, &path("delay_s"), what, f.delay_s)?;
@@ -380,6 +401,9 @@ fn untargeted(
     }
     Ok(kind)
 }
+
+/// Largest clock jump (s), either way: a day.
+pub const MAX_CLOCK_JUMP_S: f64 = 86_400.0;
 
 /// Longest bus delay (s): a minute of telemetry held on board.
 pub const MAX_BUS_DELAY_S: f64 = 60.0;
@@ -490,6 +514,7 @@ fn set_fields(f: &RawFault) -> Vec<(&'static str, bool)> {
         ("jitter_band_hz", f.jitter_band_hz.is_some()),
         ("queue", f.queue.is_some()),
         ("delay_s", f.delay_s.is_some()),
+        ("offset_s", f.offset_s.is_some()),
     ]
 }
 
@@ -510,5 +535,6 @@ fn kind_name(k: FaultKindName) -> &'static str {
         FaultKindName::JitterBurst => "jitter_burst",
         FaultKindName::LossOfSignal => "loss_of_signal",
         FaultKindName::BusDelay => "bus_delay",
+        FaultKindName::ClockJump => "clock_jump",
     }
 }

@@ -107,6 +107,7 @@ impl fmt::Debug for Protocol {
             .field("recording", &self.recording)
             .field("timeline", &self.timeline)
             .field("checks", &self.checks)
+            .field("faults", &self.faults)
             .finish()
     }
 }

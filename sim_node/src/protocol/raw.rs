@@ -247,6 +247,7 @@ pub(crate) enum FaultKindName {
     JitterBurst,
     LossOfSignal,
     BusDelay,
+    ClockJump,
 }
 
 /// One `[[faults]]` entry.
@@ -271,4 +272,5 @@ pub(crate) struct RawFault {
     pub jitter_band_hz: Option<[f64; 2]>,
     pub queue: Option<bool>,
     pub delay_s: Option<f64>,
+    pub offset_s: Option<f64>,
 }

@@ -723,3 +723,23 @@ fn the_schedule_follows_the_seed_of_the_g_jitter() {
         assert_eq!(&p.schedule_for_seed(seed).unwrap(), seeded.schedule(), "seed {seed}");
     }
 }
+
+#[test]
+fn a_fault_starts_on_a_condition_or_is_refused_naming_the_field() {
+    let fault = "[[faults]]\nkind = \"accelerometer_bias\"\ntarget = \"bottom\"\nbias_mps2 = 1.0\n\
+                 condition = \"gravity_below\"\nthreshold_g = 0.1\nhold_s = 0.005\nduration_s = 0.02\n";
+    let text = ops(&format!("{DRIVE_AND_WAIT}\n{fault}"))
+        .replace("name = \"ops\"", "name = \"ops\"\nduration_s = 0.2");
+    let p = parse(&text).unwrap();
+    let f = &p.schedule().faults[0];
+    assert!((f.start_s - 0.055).abs() < 1e-9 && (f.end_s - 0.075).abs() < 1e-9, "{f:?}");
+    let kinds: Vec<TimelineEventKind> = p.schedule().events.iter().map(|e| e.kind).collect();
+    assert_eq!(kinds, [TimelineEventKind::FaultStarted, TimelineEventKind::FaultEnded]);
+    // Never holds before the end of the run (0.2 s).
+    let e = err(&text.replace("hold_s = 0.005", "hold_s = 0.5"));
+    assert_eq!(e.field(), Some("faults[0].condition"), "{e}");
+    assert_eq!(e.line(), Some(line_of(&text, "condition = \"gravity_below\"")));
+    // A window past the run's end.
+    let e = err(&text.replace("duration_s = 0.02", "duration_s = 2"));
+    assert_eq!(e.field(), Some("faults[0].duration_s"), "{e}");
+}

@@ -189,6 +189,7 @@ fn is_sensor_fault(k: &FaultKind) -> bool {
             | FaultKind::JitterBurst { .. }
             | FaultKind::LossOfSignal { .. }
             | FaultKind::BusDelay { .. }
+            | FaultKind::ClockJump { .. }
     )
 }
 

@@ -64,6 +64,7 @@ pub fn execute(
             Instrument::new(engine, plan.instrument.clone(), Some((g_topic, g_engine)), plan.config.seed)?;
         inst.start_at_rest();
         sink.set_link(Link::new(link_faults(plan)));
+        sink.recording_mut().set_clock_jumps(&clock_jumps(plan));
         let r = step_until_end(plan, &mut inst, sink, monitor, &mut out);
         out.steps = inst.engine().step_index();
         out.simulated_s = inst.time_s();
@@ -146,6 +147,17 @@ enum Stop {
     Refused(RefusedCommand),
     /// The run does not follow its protocol (a resolved wait whose condition does not hold).
     Deviated(String),
+}
+
+/// The protocol's clock jumps: (start s, end s, offset s).
+fn clock_jumps(plan: &RunPlan) -> Vec<(f64, f64, f64)> {
+    let jumps = plan.schedule.faults.iter();
+    jumps
+        .filter_map(|f| match f.fault.kind {
+            FaultKind::ClockJump { offset_s } => Some((f.start_s, f.end_s, offset_s)),
+            _ => None,
+        })
+        .collect()
 }
 
 /// The protocol's link faults, for the bus.

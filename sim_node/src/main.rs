@@ -293,11 +293,15 @@ fn check(path: &Path, out: &Path, long_run: bool) -> Result<()> {
 }
 
 /// The run's estimate, or why it cannot fit this machine (memory, disk, and without
-/// `long_run` the wall time): what `check` and `run` both refuse.
+/// `long_run` the wall time) or cannot be stamped (past 2038): what `check` and `run` both
+/// refuse.
 fn fits_the_machine(plan: &RunPlan, out: &Path, long_run: bool) -> Result<Estimate> {
     let estimate = Estimate::of(plan);
-    match estimate.refusal(&Machine::probe(out), long_run) {
-        Some(reason) => anyhow::bail!("{reason}"),
+    if let Some(reason) = estimate.refusal(&Machine::probe(out), long_run) {
+        anyhow::bail!("{reason}");
+    }
+    match plan.stamp_refusal() {
+        Some(e) => Err(e),
         None => Ok(estimate),
     }
 }

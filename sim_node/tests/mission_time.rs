@@ -139,6 +139,11 @@ fn the_protocol_sets_the_epoch_and_the_command_line_overrides_it() {
     assert_eq!(p.epoch(), Some(MissionEpoch::parse(EPOCH).unwrap()));
     let plan = RunPlan::new(p.clone(), &RunOptions::default()).unwrap();
     assert_eq!(plan.mission_epoch.unix_ns(), EPOCH_NS as i64);
+    assert!(plan.stamp_refusal().is_none());
+    let late = MissionEpoch::parse("2038-01-19T03:14:07.995Z").unwrap();
+    let plan_late =
+        RunPlan::new(p.clone(), &RunOptions { epoch: Some(late), ..RunOptions::default() }).unwrap();
+    assert!(plan_late.stamp_refusal().is_some_and(|e| e.to_string().starts_with("--epoch: ")));
     let other = MissionEpoch::parse("2030-01-01T00:00:00Z").unwrap();
     let plan = RunPlan::new(p, &RunOptions { epoch: Some(other), ..RunOptions::default() }).unwrap();
     assert_eq!(plan.mission_epoch, other);

@@ -66,6 +66,8 @@ pub struct RunPlan {
     /// mission time existed). Consumers that translate simulated time to on-board time (the
     /// PUS gateway) read it here.
     pub mission_epoch: MissionEpoch,
+    /// Whether the epoch came from the command line (for the errors' wording).
+    epoch_given_on_command_line: bool,
 }
 
 impl std::fmt::Debug for RunPlan {
@@ -97,17 +99,6 @@ impl RunPlan {
         let duration_s = options.until_s.map_or(protocol.duration_s(), |t| t.min(protocol.duration_s()));
         let instrument = instrument_config(&protocol);
         let mission_epoch = options.epoch.or(protocol.epoch()).unwrap_or(MissionEpoch::UNIX);
-        if !mission_epoch.covers(duration_s) {
-            // A stamp past int32 seconds would saturate: the recording would lie about time.
-            let why = format!(
-                "the run ends after 2038-01-19T03:14:07Z, the last time a ROS 2 stamp can carry \
-                 (builtin_interfaces/Time counts int32 seconds): epoch {mission_epoch} + {duration_s} s"
-            );
-            return Err(match (options.epoch, protocol.epoch()) {
-                (None, Some(_)) => protocol.refusal("epoch", why).into(),
-                _ => anyhow::anyhow!("--epoch: {why}"),
-            });
-        }
         Ok(RunPlan {
             protocol,
             schedule,
@@ -119,6 +110,27 @@ impl RunPlan {
             gravity,
             instrument,
             mission_epoch,
+            epoch_given_on_command_line: options.epoch.is_some(),
+        })
+    }
+
+    /// Why the run's times cannot all be stamped, if they cannot: `builtin_interfaces/Time`
+    /// counts int32 seconds, so mission time must end by 2038-01-19T03:14:07Z (a stamp past it
+    /// would saturate, and the recording would lie about time). `check` and `run` ask it after
+    /// the budget ([`super::Estimate::refusal`]), which refuses absurd lengths first.
+    pub fn stamp_refusal(&self) -> Option<anyhow::Error> {
+        if self.mission_epoch.covers(self.duration_s) {
+            return None;
+        }
+        let why = format!(
+            "the run ends after 2038-01-19T03:14:07Z, the last time a ROS 2 stamp can carry \
+             (builtin_interfaces/Time counts int32 seconds): epoch {} + {} s",
+            self.mission_epoch, self.duration_s
+        );
+        Some(match (self.epoch_given_on_command_line, self.protocol.epoch()) {
+            (false, Some(_)) => self.protocol.refusal("epoch", why).into(),
+            (true, _) => anyhow::anyhow!("--epoch: {why}"),
+            (false, None) => anyhow::anyhow!("{why}"),
         })
     }
 

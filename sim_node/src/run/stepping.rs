@@ -138,6 +138,10 @@ fn step_until_end(
             break;
         }
     }
+    if !out.interrupted {
+        // The events due at the very end (a fault that ends with the run, a last prompt).
+        timeline.publish_events_due(plan, inst, sink, &to_step)?;
+    }
     Ok(())
 }
 
@@ -253,6 +257,23 @@ impl Due {
                 }
             }
         }
+    }
+
+    /// Publishes the events due at the instrument's step (not the commands: a command at the
+    /// run's very end is not applied, as ever).
+    fn publish_events_due(
+        &mut self,
+        plan: &RunPlan,
+        inst: &Instrument,
+        sink: &mut Fanout,
+        to_step: &dyn Fn(f64) -> u64,
+    ) -> anyhow::Result<()> {
+        let now = inst.engine().step_index();
+        while let Some(e) = plan.schedule.events.get(self.next_event).filter(|e| to_step(e.t_s) <= now) {
+            self.next_event += 1;
+            publish_event(e, inst.time_s(), sink)?;
+        }
+        Ok(())
     }
 
     /// Why a resolved wait's condition does not hold on the run's own gravity, if it does not.

@@ -296,3 +296,74 @@ fn a_byte_flood_on_the_command_key_leaves_memory_flat() {
     let (received, discarded) = (z["received"].as_u64().unwrap(), z["discarded"].as_u64().unwrap());
     assert!(discarded >= 1 && discarded == received - 1, "not every payload that arrived was discarded: {z}");
 }
+
+/// Issue 18 on the bus, seen by eclipse-zenoh and rosbags: the twin's /clock is in mission time
+/// (epoch + simulated time) on Zenoh as in its recording, and a loss of signal acts on the bus
+/// only: dropped, the stamps inside the window never arrive; queued, they arrive, in
+/// order, the ones held on board only once the link is back (after those before the window by
+/// most of the outage's 0.5 s of realtime pace), all but the few that the release's burst may
+/// cost /clock's depth of 1. The recording has every message either way.
+#[test]
+fn a_loss_of_signal_drops_or_holds_mission_time_telemetry_on_the_bus_only() {
+    if !netns::enter("a_loss_of_signal_drops_or_holds_mission_time_telemetry_on_the_bus_only", prepare) {
+        return;
+    }
+    const EPOCH_NS: i64 = 1_805_016_600_000_000_000;
+    let python = venv_python(PY_IMPORTS);
+    let dir = testkit::temp_dir!("zenoh-los");
+    let config = repo_root().join("config/zenoh-peer-loopback.json5");
+    let text = std::fs::read_to_string(protocol("ops-zenoh-los.toml")).unwrap();
+    for queue in [false, true] {
+        let proto = dir.path().join("ops-zenoh-los.toml");
+        std::fs::write(&proto, text.replace("queue = false", &format!("queue = {queue}"))).unwrap();
+        let out = dir.path().join(format!("queue-{queue}"));
+        let mut sim = sim_node(&proto, &out, &["--zenoh", config.to_str().unwrap(), "--pace", "realtime"])
+            .args(["--bus-wait-s", "4"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let py = Command::new(&python)
+            .arg(testkit::oracle("zenoh_clock_listener.py"))
+            .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "60"])
+            .output()
+            .unwrap();
+        let status = wait_timeout(&mut sim, Duration::from_secs(120), "sim_node run --zenoh");
+        assert!(
+            status.success() && py.status.success(),
+            "{status:?}\n{}",
+            String::from_utf8_lossy(&py.stderr)
+        );
+        let heard: serde_json::Value =
+            serde_json::from_str(String::from_utf8_lossy(&py.stdout).lines().last().unwrap()).unwrap();
+        let stamps: Vec<i64> =
+            heard["stamps_ns"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+        let arrival: Vec<f64> =
+            heard["arrival_s"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let recorded: Vec<i64> =
+            testkit::recording::messages(&testkit::recording::read(out.join("ops-zenoh-los.mcap")))
+                .into_iter()
+                .filter(|m| m.topic == "/clock")
+                .map(|m| i64::try_from(m.log_time).unwrap())
+                .collect();
+        assert_eq!(recorded.len(), 200, "the recording keeps every /clock message");
+        assert!(recorded.iter().all(|t| *t > EPOCH_NS), "mission time in the recording");
+        let inside = |t: &i64| (EPOCH_NS + 1_000_000_000..EPOCH_NS + 1_500_000_000).contains(t);
+        if queue {
+            // Sent in order when the link returns; the burst of everything held (every topic, 0.5 s)
+            // may overrun /clock's depth of 1 in Zenoh's drop congestion control, which loses a
+            // few samples the twin cannot count (docs/ICD.md, "Zenoh").
+            assert!(stamps.windows(2).all(|w| w[0] < w[1]) && stamps.iter().all(|t| recorded.contains(t)));
+            let held = recorded.iter().filter(|t| inside(t)).count();
+            let got = stamps.iter().filter(|t| inside(t)).count();
+            assert!(got * 10 >= held * 8, "{got} of the {held} held /clock messages arrived");
+            let before = recorded.iter().filter(|t| !inside(t) && **t < EPOCH_NS + 1_000_000_000).count();
+            assert_eq!(stamps.iter().filter(|t| **t < EPOCH_NS + 1_000_000_000).count(), before);
+            let first_held = stamps.iter().position(inside).unwrap();
+            assert!(arrival[first_held] - arrival[first_held - 1] > 0.3, "{:?}", &arrival[first_held - 1..]);
+        } else {
+            let expected: Vec<i64> = recorded.iter().copied().filter(|t| !inside(t)).collect();
+            assert_eq!(stamps, expected, "the bus lost what the link lost, and only that");
+        }
+    }
+}

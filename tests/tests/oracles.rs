@@ -8,9 +8,19 @@ use std::path::Path;
 use std::process::Command;
 
 /// Everything the oracles import, between them.
-const IMPORTS: &str = "cyclonedds.domain, zenoh, zenoh.ext, rosbags.typesys, mcap.reader, mcap_ros2.decoder";
-const ORACLES: &[&str] =
-    &["oracle_common", "check_mcap", "dds_interop", "zenoh_interop", "zenoh_twin", "replay_receiver"];
+const IMPORTS: &str =
+    "cyclonedds.domain, zenoh, zenoh.ext, rosbags.typesys, mcap.reader, mcap_ros2.decoder, \
+                       tmtccmd, spacepackets, space_packet_parser";
+const ORACLES: &[&str] = &[
+    "oracle_common",
+    "check_mcap",
+    "dds_interop",
+    "zenoh_interop",
+    "zenoh_twin",
+    "replay_receiver",
+    "pus_ground",
+    "pus_xtce",
+];
 
 /// Runs SCRIPT as `python SCRIPT --help` does.
 const HELP: &str = r#"
@@ -48,7 +58,7 @@ fn every_oracle_loads_with_the_shared_module() {
         python(&format!("import {name}"));
     }
     // The command-line oracles parse their arguments.
-    for name in ["check_mcap", "dds_interop", "zenoh_twin", "replay_receiver"] {
+    for name in ["check_mcap", "dds_interop", "zenoh_twin", "replay_receiver", "pus_ground", "pus_xtce"] {
         let script = format!("{:?}", path_str(&testkit::oracle(&format!("{name}.py"))));
         let out = python(&HELP.replace("SCRIPT", &script));
         assert!(out.contains("usage:"), "{name}: {out}");

@@ -84,6 +84,12 @@ pub struct BusConfig {
     /// is refused, counted ([`TransportStats::commands_refused_unauthorised`]) and logged once
     /// per sender.
     pub dds_allowed_senders: Option<Vec<ParticipantId>>,
+    /// DDS: the SROS2 enclave directory of the twin's participant for DDS Security
+    /// ([`DDS_SECURITY_ENV`]; `scripts/make-dds-security.sh`: `cert.pem`, `key.pem`,
+    /// `identity_ca.cert.pem`, `permissions_ca.cert.pem`, `governance.p7s`, `permissions.p7s`);
+    /// `None`: no DDS Security. Needs the `dds-security` feature: without it a configured
+    /// enclave is an error at open, never ignored.
+    pub dds_security: Option<std::path::PathBuf>,
 }
 
 /// Environment variable with the DDS interfaces, as comma-separated IPv4 addresses of this
@@ -94,6 +100,10 @@ pub const DDS_NETWORKS_ENV: &str = "SPACEGRAINS_DDS_NETWORKS";
 /// comma-separated GUID prefixes of 24 hex digits ([`BusConfig::dds_allowed_senders`]); unset
 /// or empty: everybody.
 pub const DDS_ALLOWED_SENDERS_ENV: &str = "SPACEGRAINS_DDS_ALLOWED_SENDERS";
+
+/// Environment variable with the twin's DDS Security enclave directory
+/// ([`BusConfig::dds_security`]); unset or empty: no DDS Security.
+pub const DDS_SECURITY_ENV: &str = "SPACEGRAINS_DDS_SECURITY";
 
 /// A DDS participant: its 12-byte GUID prefix, the first 12 bytes of the GUID (and of the ROS
 /// GID) of every writer it owns. Not authenticated: RustDDS 0.15 without DDS Security takes a
@@ -176,12 +186,13 @@ impl BusConfig {
             queue_depth: 4096,
             dds_networks: vec![std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)],
             dds_allowed_senders: None,
+            dds_security: None,
         }
     }
 
     /// [`BusConfig::for_node`] with the domain from `ROS_DOMAIN_ID` (0 when unset), the DDS
-    /// interfaces from [`DDS_NETWORKS_ENV`] and the allowed DDS senders from
-    /// [`DDS_ALLOWED_SENDERS_ENV`]; an unparsable or out-of-range value is an error naming it.
+    /// interfaces from [`DDS_NETWORKS_ENV`], the allowed DDS senders from
+    /// [`DDS_ALLOWED_SENDERS_ENV`] and the DDS Security enclave from [`DDS_SECURITY_ENV`]; an unparsable or out-of-range value is an error naming it.
     pub fn from_env(node_name: &str, namespace: &str) -> Result<Self, BusError> {
         let domain_id = match std::env::var("ROS_DOMAIN_ID") {
             Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u32>() {
@@ -201,6 +212,9 @@ impl BusConfig {
             dds_allowed_senders: parse_allowed_senders(
                 std::env::var(DDS_ALLOWED_SENDERS_ENV).ok().as_deref(),
             )?,
+            dds_security: std::env::var_os(DDS_SECURITY_ENV)
+                .filter(|d| !d.is_empty())
+                .map(std::path::PathBuf::from),
             ..BusConfig::for_node(node_name, namespace)
         })
     }

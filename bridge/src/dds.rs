@@ -37,7 +37,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::bus::inbox::{inbox, InboxReceiver, InboxSender};
 use crate::bus::{
     BusConfig, BusError, Counters, Heard, Incoming, Listener, ParticipantId, ReplyToken, Transport,
-    TransportStats, COMMAND_QUEUE_FACTOR, DDS_ALLOWED_SENDERS_ENV,
+    TransportStats, COMMAND_QUEUE_FACTOR, DDS_ALLOWED_SENDERS_ENV, DDS_SECURITY_ENV,
 };
 
 const NAME: &str = "dds";
@@ -213,6 +213,7 @@ fn open_node(cfg: &BusConfig) -> Result<(Context, Node), BusError> {
     if !cfg.dds_networks.is_empty() {
         builder = builder.with_only_networks(cfg.dds_networks.iter().copied());
     }
+    builder = with_security(builder, cfg)?;
     let participant =
         builder.build().map_err(|e| setup_err(format!("DDS participant on domain {domain}: {e:?}")))?;
     let ctx = Context::from_domain_participant(participant)
@@ -223,6 +224,109 @@ fn open_node(cfg: &BusConfig) -> Result<(Context, Node), BusError> {
     let options = NodeOptions::new().enable_rosout(false).start_parameter_services(false);
     let node = ctx.new_node(name, options).map_err(|e| setup_err(format!("node: {e:?}")))?;
     Ok((ctx, node))
+}
+
+/// The files of an SROS2 enclave that RustDDS's builtin plugins read (ROS 2's default names).
+#[cfg(feature = "dds-security")]
+const ENCLAVE_FILES: [&str; 6] = [
+    "identity_ca.cert.pem",
+    "cert.pem",
+    "key.pem",
+    "permissions_ca.cert.pem",
+    "governance.p7s",
+    "permissions.p7s",
+];
+
+/// The participant with DDS Security from the enclave [`BusConfig::dds_security`], if any:
+/// RustDDS's builtin plugins (PKI-DH authentication, permissions, AES-GCM-GMAC), the key not
+/// password-protected. A missing file is named here (RustDDS's own error does not say which).
+#[cfg(feature = "dds-security")]
+fn with_security(
+    builder: rustdds::DomainParticipantBuilder,
+    cfg: &BusConfig,
+) -> Result<rustdds::DomainParticipantBuilder, BusError> {
+    let Some(dir) = &cfg.dds_security else { return Ok(builder) };
+    if let Some(missing) = ENCLAVE_FILES.iter().map(|f| dir.join(f)).find(|p| !p.is_file()) {
+        return Err(setup_err(format!(
+            "{DDS_SECURITY_ENV}: the enclave {} has no {} (scripts/make-dds-security.sh makes one)",
+            dir.display(),
+            missing.display()
+        )));
+    }
+    eprintln!(
+        "dds: DDS Security on, enclave {} (authentication, permissions and encryption by its \
+         governance)",
+        dir.display()
+    );
+    let files = rustdds::DomainParticipantSecurityConfigFiles::with_ros_default_names(dir, String::new());
+    Ok(builder.builtin_security(files))
+}
+
+/// Without the `dds-security` feature a configured enclave is an error: never ignored.
+#[cfg(not(feature = "dds-security"))]
+fn with_security(
+    builder: rustdds::DomainParticipantBuilder,
+    cfg: &BusConfig,
+) -> Result<rustdds::DomainParticipantBuilder, BusError> {
+    match &cfg.dds_security {
+        None => Ok(builder),
+        Some(dir) => Err(setup_err(format!(
+            "{DDS_SECURITY_ENV}={}: this build has no DDS Security (build with the `dds-security` \
+             feature)",
+            dir.display()
+        ))),
+    }
+}
+
+/// The remote participants that DDS Security rejected (authentication or permissions), from
+/// the participant's status events: each is counted once in
+/// [`TransportStats::commands_refused_unauthorised`] and logged once (at most
+/// [`MAX_REFUSED_SENDERS_LOGGED`] named). Their samples are never decrypted nor matched, so
+/// the twin cannot count their commands, only them.
+#[cfg(feature = "dds-security")]
+struct SecurityWatch {
+    status: rustdds::DomainParticipantStatusListener,
+    rejected: HashSet<ParticipantId>,
+    /// When the events were last read (every [`SECURITY_POLL`], not at every input poll: each
+    /// read locks the participant).
+    read_at: Instant,
+}
+
+/// How often the worker reads the participant's status events for rejected participants.
+#[cfg(feature = "dds-security")]
+const SECURITY_POLL: Duration = Duration::from_millis(100);
+
+#[cfg(feature = "dds-security")]
+impl SecurityWatch {
+    fn poll(&mut self, counters: &Counters) {
+        use rustdds::discovery::AuthenticationStatus;
+        use rustdds::{DomainParticipantStatusEvent, StatusEvented};
+        if self.read_at.elapsed() < SECURITY_POLL {
+            return;
+        }
+        self.read_at = Instant::now();
+        for _ in 0..1024 {
+            let Some(event) = self.status.try_recv_status() else { break };
+            let DomainParticipantStatusEvent::Authentication { participant, status } = event else {
+                continue;
+            };
+            if status != AuthenticationStatus::Rejected {
+                continue;
+            }
+            let id = ParticipantId::of_writer(participant.as_ref()).unwrap_or(ParticipantId([0; 12]));
+            if !self.rejected.insert(id) {
+                continue;
+            }
+            counters.commands_refused_unauthorised.fetch_add(1, Ordering::Relaxed);
+            if self.rejected.len() <= MAX_REFUSED_SENDERS_LOGGED {
+                eprintln!(
+                    "dds: DDS Security rejected participant {id} (authentication or permissions): \
+                     nothing of it is matched or decrypted; counted once in \
+                     commands_refused_unauthorised"
+                );
+            }
+        }
+    }
 }
 
 /// Most refused senders named in the log; beyond, refusals are still counted.
@@ -356,6 +460,8 @@ struct Worker {
     replies: HashMap<u64, RmwRequestId>,
     next_token: u64,
     authority: Authority,
+    #[cfg(feature = "dds-security")]
+    security: Option<SecurityWatch>,
 }
 
 impl DdsTransport {
@@ -423,6 +529,12 @@ impl DdsTransport {
                         replies: HashMap::new(),
                         next_token: 1,
                         authority: Authority::new(&cfg2),
+                        #[cfg(feature = "dds-security")]
+                        security: cfg2.dds_security.as_ref().map(|_| SecurityWatch {
+                            status: participant.status_listener(),
+                            rejected: HashSet::new(),
+                            read_at: Instant::now(),
+                        }),
                     };
                     Ok((w, (index, participant)))
                 })();
@@ -555,6 +667,10 @@ impl Worker {
     }
 
     fn poll_input(&mut self, in_tx: &InboxSender, counters: &Counters) {
+        #[cfg(feature = "dds-security")]
+        if let Some(watch) = &mut self.security {
+            watch.poll(counters);
+        }
         if let Some((name, sub)) = &self.commands {
             for _ in 0..1024 {
                 match sub.take() {

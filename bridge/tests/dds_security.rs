@@ -161,9 +161,11 @@ fn security_body() {
     assert!(stdout.contains("matched 0"), "the plain participant's writer matched the twin: {stdout}");
 
     assert!(ids.iter().all(|id| *id == OPERATOR_ID), "commands of others reached the twin: {ids:?}");
-    assert!(
-        stats.commands_refused_unauthorised >= 1,
-        "the rogue participant was not counted as refused: {stats:?}"
+    // The rogue observer (rejected in the handshake: its permissions fail) and the plain
+    // participant (rejected at first sight: no security), each once.
+    assert_eq!(
+        stats.commands_refused_unauthorised, 2,
+        "the rogue and the plain participants are not both counted as refused: {stats:?}"
     );
     assert_eq!(stats.received, ids.len() as u64, "{stats:?}");
 }

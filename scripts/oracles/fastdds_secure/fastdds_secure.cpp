@@ -201,8 +201,9 @@ int main(int argc, char** argv) {
     DataWriter* writer = publisher->create_datawriter(topic, wqos, &listener, StatusMask::all());
     if (writer == nullptr) {
         std::cout << "writer refused (local access control)" << std::endl;
-        factory->delete_participant(participant);
-        return 3;
+        // No teardown: Fast DDS 2.9.1 sometimes dies in delete_participant after a refused
+        // writer (seen once in the test: killed by a signal after this line).
+        std::_Exit(3);
     }
     std::cout << "writer created" << std::endl;
 

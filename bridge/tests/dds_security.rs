@@ -175,3 +175,17 @@ fn last_lines(text: &str, n: usize) -> String {
     let tail = &lines[lines.len().saturating_sub(n)..];
     tail.iter().map(|l| format!("{l}\n")).collect()
 }
+
+/// An enclave without its files is refused before any socket is opened, naming the file
+/// (RustDDS's own error does not say which).
+#[test]
+fn an_incomplete_enclave_is_refused_by_name() {
+    let dir = testkit::temp_dir!("dds-security-empty");
+    std::fs::write(dir.join("cert.pem"), "").unwrap();
+    let cfg = BusConfig {
+        dds_security: Some(dir.path().to_path_buf()),
+        ..BusConfig::for_node("spacegrains_twin", "/spacegrains")
+    };
+    let err = DdsTransport::open(&cfg, &Catalogue::default()).unwrap_err().to_string();
+    assert!(err.contains("SPACEGRAINS_DDS_SECURITY") && err.contains("identity_ca.cert.pem"), "{err}");
+}

@@ -8,8 +8,9 @@
 //! (`scripts/oracles/fastdds_secure/`, Debian's libfastrtps with its builtin plugins) try to
 //! publish DriveCommands, each with its own id:
 //!
-//! - the operator (may publish the commands): its writer matches the twin's reader after the
-//!   PKI-DH handshake, and its commands reach the transport;
+//! - the operator (may publish the commands and SetDrive requests): its writers match the
+//!   twin's reader and service after the PKI-DH handshake, and its commands and requests reach
+//!   the transport (one participant with both writers);
 //! - the observer (may only subscribe): Fast DDS refuses it the writer, and nothing of it
 //!   reaches the twin;
 //! - the rogue observer (permissions signed by the wrong CA): the twin rejects the participant
@@ -24,7 +25,7 @@ use std::time::{Duration, Instant};
 use bridge::bus::{BusConfig, Incoming, Transport};
 use bridge::dds::DdsTransport;
 use msgs::catalogue::Catalogue;
-use msgs::spacegrains_msgs::DriveCommand;
+use msgs::spacegrains_msgs::{DriveCommand, SetDriveRequest};
 use testkit::netns;
 
 const OPERATOR_ID: u32 = 11;
@@ -49,9 +50,9 @@ fn build_peer() {
     assert!(status.success(), "building the Fast DDS peer: {status}");
 }
 
-fn peer(enclave: &str, id: u32) -> Child {
+fn peer(enclave: &str, id: u32, what: &str) -> Child {
     Command::new(peer_binary())
-        .args([enclave, &COUNT.to_string(), &id.to_string(), "15"])
+        .args([enclave, &COUNT.to_string(), &id.to_string(), "15", what])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -80,13 +81,13 @@ fn security_body() {
     };
     let mut transport = DdsTransport::open(&cfg, &Catalogue::default()).unwrap();
     let peers = [
-        ("operator", peer(&enclave("enclaves/operator"), OPERATOR_ID)),
-        ("observer", peer(&enclave("enclaves/observer"), OBSERVER_ID)),
-        ("rogue", peer(&enclave("rogue/observer"), ROGUE_ID)),
-        ("plain", peer("--plain", PLAIN_ID)),
+        ("operator", peer(&enclave("enclaves/operator"), OPERATOR_ID, "both")),
+        ("observer", peer(&enclave("enclaves/observer"), OBSERVER_ID, "command")),
+        ("rogue", peer(&enclave("rogue/observer"), ROGUE_ID, "command")),
+        ("plain", peer("--plain", PLAIN_ID, "command")),
     ];
 
-    let mut ids = Vec::new();
+    let (mut ids, mut request_ids) = (Vec::new(), Vec::new());
     let mut incoming = Vec::new();
     let start = Instant::now();
     let mut running: Vec<_> = peers.into_iter().map(|(name, child)| (name, Some(child))).collect();
@@ -95,9 +96,7 @@ fn security_body() {
         std::thread::sleep(Duration::from_millis(50));
         transport.poll(&mut incoming).unwrap();
         for m in incoming.drain(..) {
-            if let Incoming::Message { cdr, .. } = m {
-                ids.push(msgs::decode_cdr::<DriveCommand>(&cdr).unwrap().id);
-            }
+            take(m, &mut ids, &mut request_ids);
         }
         for (name, slot) in &mut running {
             let done = slot.as_mut().is_some_and(|c| c.try_wait().unwrap().is_some());
@@ -124,9 +123,7 @@ fn security_body() {
         std::thread::sleep(Duration::from_millis(50));
         transport.poll(&mut incoming).unwrap();
         for m in incoming.drain(..) {
-            if let Incoming::Message { cdr, .. } = m {
-                ids.push(msgs::decode_cdr::<DriveCommand>(&cdr).unwrap().id);
-            }
+            take(m, &mut ids, &mut request_ids);
         }
     }
     let stats = transport.shutdown(Duration::from_secs(2)).unwrap();
@@ -135,8 +132,9 @@ fn security_body() {
     }
     let count = |id| ids.iter().filter(|i| **i == id).count();
     eprintln!(
-        "received: operator {}, observer {}, rogue {}, plain {}; {stats:?}",
+        "received: operator {} (and {} requests), observer {}, rogue {}, plain {}; {stats:?}",
         count(OPERATOR_ID),
+        request_ids.len(),
         count(OBSERVER_ID),
         count(ROGUE_ID),
         count(PLAIN_ID)
@@ -146,8 +144,11 @@ fn security_body() {
 
     let (_, code, stdout, _) = output("operator");
     assert_eq!(*code, Some(0), "the operator's peer failed: {stdout}");
-    assert!(stdout.contains("matched 1"), "the operator's writer never matched the twin's reader: {stdout}");
+    assert!(stdout.contains("matched 2"), "the operator's writers never both matched the twin: {stdout}");
     assert!(count(OPERATOR_ID) >= 5, "the operator's commands did not reach the twin: {ids:?} {stats:?}");
+
+    assert!(request_ids.len() >= 5, "the operator's requests did not reach the twin: {stats:?}");
+    assert!(request_ids.iter().all(|id| *id == OPERATOR_ID), "{request_ids:?}");
 
     let (_, code, stdout, _) = output("observer");
     assert_eq!(*code, Some(3), "the observer was given a writer on the command topic: {stdout}");
@@ -167,7 +168,17 @@ fn security_body() {
         stats.commands_refused_unauthorised, 2,
         "the rogue and the plain participants are not both counted as refused: {stats:?}"
     );
-    assert_eq!(stats.received, ids.len() as u64, "{stats:?}");
+    assert_eq!(stats.received, (ids.len() + request_ids.len()) as u64, "{stats:?}");
+}
+
+/// A DriveCommand's id into `ids`, a SetDrive request's into `request_ids` (not answered).
+fn take(m: Incoming, ids: &mut Vec<u32>, request_ids: &mut Vec<u32>) {
+    match m {
+        Incoming::Message { cdr, .. } => ids.push(msgs::decode_cdr::<DriveCommand>(&cdr).unwrap().id),
+        Incoming::Request { cdr, .. } => {
+            request_ids.push(msgs::decode_cdr::<SetDriveRequest>(&cdr).unwrap().id)
+        }
+    }
 }
 
 fn last_lines(text: &str, n: usize) -> String {

@@ -3,16 +3,20 @@
 // AES-GCM-GMAC) that publishes spacegrains_msgs/msg/DriveCommand on rt/spacegrains/drive/command
 // as a ROS 2 node's writer would, on 127.0.0.1 only (UDPv4, no shared memory).
 //
-//   fastdds_secure ENCLAVE|--plain COUNT ID [WAIT_S]
+//   fastdds_secure ENCLAVE|--plain COUNT ID [WAIT_S] [command|request|both]
 //
 // ENCLAVE: an SROS2 enclave directory (scripts/make-dds-security.sh: cert.pem, key.pem,
 // identity_ca.cert.pem, permissions_ca.cert.pem, governance.p7s, permissions.p7s);
 // --plain: no security at all. Waits up to WAIT_S (default 15) seconds for a matched reader,
 // then writes COUNT commands with id ID, 50 ms apart (whether matched or not), and waits up to
-// 3 s for their acknowledgements. Prints one line per step on stdout:
+// 3 s for their acknowledgements. With `request` it writes them as SetDrive requests instead
+// (rq/spacegrains/drive/setRequest, spacegrains_msgs::srv::dds_::SetDrive_Request_, the same
+// fields and CDR), as an rmw_fastrtps client's request writer does (the request id is the
+// sample's writer GUID and sequence number; the replies are not read); with `both`, each
+// command is written on both (COUNT of each). Prints one line per step on stdout:
 //   writer created | writer refused (local access control)
-//   matched N      (readers matched when the writes begin)
-//   published N    (writes that returned OK)
+//   matched N      (writers with a matched reader when the writes begin)
+//   published N    (writes that returned OK, all writers)
 //   authentication <guid prefix> <authorized|unauthorized>   (Fast DDS's handshake outcome)
 // Exit status 0; 2 on a usage or setup error; 3 when the writer is refused locally.
 //
@@ -42,6 +46,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 using namespace eprosima::fastdds::dds;
 using eprosima::fastrtps::rtps::InstanceHandle_t;
@@ -62,8 +67,8 @@ constexpr uint32_t kCdrBytes = 40;
 
 class DriveCommandType : public TopicDataType {
 public:
-    DriveCommandType() {
-        setName("spacegrains_msgs::msg::dds_::DriveCommand_");
+    explicit DriveCommandType(const char* name) {
+        setName(name);
         m_typeSize = kCdrBytes + 4;  // with the encapsulation header
         m_isGetKeyDefined = false;
     }
@@ -121,10 +126,15 @@ public:
 
 class Listener : public DomainParticipantListener {
 public:
+    /// Writers with at least one matched reader.
     std::atomic<int> matched{0};
 
     void on_publication_matched(DataWriter*, const PublicationMatchedStatus& info) override {
-        matched = info.current_count;
+        if (info.current_count_change > 0 && info.current_count == 1) {
+            ++matched;
+        } else if (info.current_count_change < 0 && info.current_count == 0) {
+            --matched;
+        }
     }
 
     void onParticipantAuthentication(
@@ -156,13 +166,34 @@ void security_properties(DomainParticipantQos& qos, const std::string& dir) {
 
 int main(int argc, char** argv) {
     if (argc < 4) {
-        std::cerr << "usage: fastdds_secure ENCLAVE|--plain COUNT ID [WAIT_S]" << std::endl;
+        std::cerr << "usage: fastdds_secure ENCLAVE|--plain COUNT ID [WAIT_S] [command|request|both]"
+                  << std::endl;
         return 2;
     }
     const std::string enclave = argv[1];
     const int count = std::atoi(argv[2]);
     const uint32_t id = static_cast<uint32_t>(std::strtoul(argv[3], nullptr, 10));
     const int wait_s = argc > 4 ? std::atoi(argv[4]) : 15;
+    // Which writers: the command topic, the SetDrive request topic, or both (one participant:
+    // the DDS Security GUID prefix is derived from the certificate's subject, so two processes
+    // of one enclave differ only in its last 6 bytes).
+    const std::string what = argc > 5 ? argv[5] : "command";
+    struct Target {
+        const char* topic;
+        const char* type;
+    };
+    std::vector<Target> targets;
+    if (what == "command" || what == "both") {
+        targets.push_back({"rt/spacegrains/drive/command", "spacegrains_msgs::msg::dds_::DriveCommand_"});
+    }
+    if (what == "request" || what == "both") {
+        targets.push_back(
+            {"rq/spacegrains/drive/setRequest", "spacegrains_msgs::srv::dds_::SetDrive_Request_"});
+    }
+    if (targets.empty()) {
+        std::cerr << "unknown writers " << what << ": command, request or both" << std::endl;
+        return 2;
+    }
 
     DomainParticipantQos pqos;
     pqos.name(enclave == "--plain" ? "plain" : enclave);
@@ -184,13 +215,9 @@ int main(int argc, char** argv) {
                   << " refused?)" << std::endl;
         return 2;
     }
-    TypeSupport type(new DriveCommandType());
-    type.register_type(participant);
-    Topic* topic = participant->create_topic(
-        "rt/spacegrains/drive/command", type.get_type_name(), TOPIC_QOS_DEFAULT);
     Publisher* publisher = participant->create_publisher(PUBLISHER_QOS_DEFAULT);
-    if (topic == nullptr || publisher == nullptr) {
-        std::cerr << "cannot create the topic or the publisher" << std::endl;
+    if (publisher == nullptr) {
+        std::cerr << "cannot create the publisher" << std::endl;
         return 2;
     }
     DataWriterQos wqos = DATAWRITER_QOS_DEFAULT;
@@ -198,17 +225,29 @@ int main(int argc, char** argv) {
     wqos.durability().kind = VOLATILE_DURABILITY_QOS;
     wqos.history().kind = KEEP_LAST_HISTORY_QOS;
     wqos.history().depth = 100;
-    DataWriter* writer = publisher->create_datawriter(topic, wqos, &listener, StatusMask::all());
-    if (writer == nullptr) {
-        std::cout << "writer refused (local access control)" << std::endl;
-        // No teardown: Fast DDS 2.9.1 sometimes dies in delete_participant after a refused
-        // writer (seen once in the test: killed by a signal after this line).
-        std::_Exit(3);
+    std::vector<DataWriter*> writers;
+    for (const Target& t : targets) {
+        TypeSupport type(new DriveCommandType(t.type));
+        type.register_type(participant);
+        Topic* topic = participant->create_topic(t.topic, type.get_type_name(), TOPIC_QOS_DEFAULT);
+        if (topic == nullptr) {
+            std::cerr << "cannot create the topic " << t.topic << std::endl;
+            return 2;
+        }
+        DataWriter* writer = publisher->create_datawriter(topic, wqos, &listener, StatusMask::all());
+        if (writer == nullptr) {
+            std::cout << "writer refused (local access control)" << std::endl;
+            // No teardown: Fast DDS 2.9.1 sometimes dies in delete_participant after a refused
+            // writer (seen once in the test: killed by a signal after this line).
+            std::_Exit(3);
+        }
+        writers.push_back(writer);
     }
     std::cout << "writer created" << std::endl;
 
+    const int wanted = static_cast<int>(writers.size());
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(wait_s);
-    while (listener.matched == 0 && std::chrono::steady_clock::now() < deadline) {
+    while (listener.matched < wanted && std::chrono::steady_clock::now() < deadline) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     // Give the reader's side its match of this writer too (discovery is two-way).
@@ -222,12 +261,16 @@ int main(int argc, char** argv) {
         c.piston = 2;
         c.amplitude_m = 0.001;
         c.frequency_hz = 20.0;
-        if (writer->write(&c)) {
-            ++published;
+        for (DataWriter* writer : writers) {
+            if (writer->write(&c)) {
+                ++published;
+            }
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
-    writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(3, 0));
+    for (DataWriter* writer : writers) {
+        writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(3, 0));
+    }
     std::cout << "published " << published << std::endl;
 
     participant->delete_contained_entities();

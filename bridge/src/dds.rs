@@ -16,6 +16,10 @@
 //! not run: it would subscribe to `/clock` as `builtin_interfaces/Time`, while the twin is the
 //! `/clock` source as `rosgraph_msgs/Clock`.
 //!
+//! DDS Security (feature `dds-security`, [`BusConfig::dds_security`]): the participant uses
+//! RustDDS's builtin plugins from an SROS2 enclave; participants it rejects are counted in
+//! `commands_refused_unauthorised` (decision 0014).
+//!
 //! Service mapping: how the request id travels (ros2-client's [`ServiceMapping`]) depends on
 //! the client's rmw. `SPACEGRAINS_DDS_SERVICE_MAPPING` = `enhanced` (default; rmw_fastrtps,
 //! the Jazzy default), `cyclone` (rmw_cyclonedds) or `basic`.
@@ -292,6 +296,11 @@ struct SecurityWatch {
     read_at: Instant,
 }
 
+/// Most rejected participants remembered (so that each is counted once); memory stays bounded
+/// when a peer keeps coming back under new GUID prefixes.
+#[cfg(feature = "dds-security")]
+const MAX_REJECTED_TRACKED: usize = 4096;
+
 /// How often the worker reads the participant's status events for rejected participants.
 #[cfg(feature = "dds-security")]
 const SECURITY_POLL: Duration = Duration::from_millis(100);
@@ -314,7 +323,8 @@ impl SecurityWatch {
                 continue;
             }
             let id = ParticipantId::of_writer(participant.as_ref()).unwrap_or(ParticipantId([0; 12]));
-            if !self.rejected.insert(id) {
+            // Beyond the bound each event counts (a participant rejected twice, twice).
+            if self.rejected.len() < MAX_REJECTED_TRACKED && !self.rejected.insert(id) {
                 continue;
             }
             counters.commands_refused_unauthorised.fetch_add(1, Ordering::Relaxed);

@@ -260,10 +260,9 @@ fn a_stalled_reliable_reader_costs_the_twin_bounded_memory() {
     let (offered, sent, dropped) =
         (dds["offered"].as_u64().unwrap(), dds["sent"].as_u64().unwrap(), dds["dropped"].as_u64().unwrap());
     assert_eq!(offered, sent + dropped, "{dds}");
-    assert!(
-        dropped >= 1000,
-        "a reader stalled for 2000 frames, but only {dropped} drops were counted: {dds}"
-    );
+    // 2000 frames, less the 2 x 128 the writers' 16 MiB windows hold and those before the stop:
+    // 874 to 1245 measured (loaded and quiet machine); without the bound, 0.
+    assert!(dropped >= 500, "a reader stalled for 2000 frames, but only {dropped} drops were counted: {dds}");
     let counts = message_counts(out.join("dds-stalled-reader.mcap"));
     assert_eq!(counts["/spacegrains/camera/a/image_raw"], 1000, "{counts:?}");
 }

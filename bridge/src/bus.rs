@@ -77,8 +77,8 @@ pub struct BusConfig {
     pub queue_depth: usize,
     /// DDS: the local IPv4 addresses whose interfaces the participant joins multicast on, sends
     /// multicast from and advertises in discovery (RustDDS's `only_networks`); empty: every
-    /// interface. Default `127.0.0.1` ([`DDS_NETWORKS_ENV`]). RustDDS 0.15 still binds its
-    /// unicast sockets to `0.0.0.0` (docs/network-safety.md).
+    /// interface. Default `127.0.0.1` ([`DDS_NETWORKS_ENV`]). With one address the sockets bind
+    /// it, not `0.0.0.0` (the patched RustDDS in vendor/rustdds; docs/network-safety.md).
     pub dds_networks: Vec<std::net::IpAddr>,
     /// DDS: the participants whose drive commands and SetDrive requests the twin takes
     /// ([`DDS_ALLOWED_SENDERS_ENV`]); `None`: everybody's. A command from any other participant

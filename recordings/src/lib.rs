@@ -7,31 +7,66 @@ use std::path::PathBuf;
 
 pub mod golden;
 
-/// A shipped protocol: its file stem and its TOML text.
+/// A shipped protocol: its name (the file stem, the protocol's `name`), its file and its TOML
+/// text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShippedProtocol {
-    /// File stem, e.g. `quick-start`.
+    /// File stem and protocol name, e.g. `quick-start`; its reference recording is
+    /// `reference/<name>.mcap`.
     pub name: &'static str,
+    /// The file, relative to [`protocols_dir`], e.g. `operations/fault-drill.toml`.
+    pub path: &'static str,
     /// The TOML text.
     pub toml: &'static str,
 }
 
 /// Every shipped protocol, quick start first.
 pub const PROTOCOLS: &[ShippedProtocol] = &[
-    ShippedProtocol { name: "quick-start", toml: include_str!("../protocols/quick-start.toml") },
+    ShippedProtocol {
+        name: "quick-start",
+        path: "quick-start.toml",
+        toml: include_str!("../protocols/quick-start.toml"),
+    },
     ShippedProtocol {
         name: "parabolic-flight-parabola",
+        path: "parabolic-flight-parabola.toml",
         toml: include_str!("../protocols/parabolic-flight-parabola.toml"),
     },
-    ShippedProtocol { name: "iss-clustering", toml: include_str!("../protocols/iss-clustering.toml") },
-    ShippedProtocol { name: "maxwell-demon", toml: include_str!("../protocols/maxwell-demon.toml") },
+    ShippedProtocol {
+        name: "iss-clustering",
+        path: "iss-clustering.toml",
+        toml: include_str!("../protocols/iss-clustering.toml"),
+    },
+    ShippedProtocol {
+        name: "maxwell-demon",
+        path: "maxwell-demon.toml",
+        toml: include_str!("../protocols/maxwell-demon.toml"),
+    },
     ShippedProtocol {
         name: "asymmetric-driving",
+        path: "asymmetric-driving.toml",
         toml: include_str!("../protocols/asymmetric-driving.toml"),
     },
     ShippedProtocol {
         name: "falcon-dense-cluster",
+        path: "falcon-dense-cluster.toml",
         toml: include_str!("../protocols/falcon-dense-cluster.toml"),
+    },
+    // Operations rehearsals (issue 18, docs/protocols.md), in their own folder.
+    ShippedProtocol {
+        name: "parabolic-flight-31",
+        path: "operations/parabolic-flight-31.toml",
+        toml: include_str!("../protocols/operations/parabolic-flight-31.toml"),
+    },
+    ShippedProtocol {
+        name: "iss-session-los",
+        path: "operations/iss-session-los.toml",
+        toml: include_str!("../protocols/operations/iss-session-los.toml"),
+    },
+    ShippedProtocol {
+        name: "fault-drill",
+        path: "operations/fault-drill.toml",
+        toml: include_str!("../protocols/operations/fault-drill.toml"),
     },
 ];
 
@@ -56,14 +91,22 @@ mod tests {
 
     #[test]
     fn every_protocol_file_is_listed_once() {
-        let mut on_disk: Vec<String> = std::fs::read_dir(protocols_dir())
-            .into_iter()
-            .flatten()
-            .flatten()
-            .filter_map(|e| e.file_name().to_str()?.strip_suffix(".toml").map(str::to_string))
+        let mut on_disk: Vec<String> = ["", "operations/"]
+            .iter()
+            .flat_map(|folder| {
+                std::fs::read_dir(protocols_dir().join(folder)).into_iter().flatten().flatten().filter_map(
+                    move |e| {
+                        let name = e.file_name().to_str()?.to_string();
+                        name.ends_with(".toml").then(|| format!("{folder}{name}"))
+                    },
+                )
+            })
             .collect();
         on_disk.sort();
-        let mut listed: Vec<String> = PROTOCOLS.iter().map(|p| p.name.to_string()).collect();
+        for p in PROTOCOLS {
+            assert!(p.path.ends_with(&format!("{}.toml", p.name)), "{p:?}");
+        }
+        let mut listed: Vec<String> = PROTOCOLS.iter().map(|p| p.path.to_string()).collect();
         listed.sort();
         assert_eq!(on_disk, listed);
         assert!(PROTOCOLS[0].name.contains("quick"));

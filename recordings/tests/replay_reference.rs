@@ -54,9 +54,14 @@ fn every_reference_recording_replays() {
         for key in ["cell_width_x_m", "cell_width_y_m", "cell_vessel_height_m", "cell_piston_gap_m"] {
             assert!(meta.metadata.contains_key(key), "{}: metadata lacks {key}", protocol.name);
         }
-        for topic in
-            ["/clock", "/spacegrains/cell/grains", "/spacegrains/piston/bottom/state", "/spacegrains/science"]
-        {
+        // The 31-parabola flight records at 10 Hz, without grains, and its science at 2 Hz: its
+        // first 0.1 s has neither grains nor science.
+        let sparse = protocol.name == "parabolic-flight-31";
+        let mut topics = vec!["/clock", "/spacegrains/piston/bottom/state", "/spacegrains/gravity"];
+        if !sparse {
+            topics.extend(["/spacegrains/cell/grains", "/spacegrains/science"]);
+        }
+        for topic in topics {
             assert!(source.iter().any(|m| m.topic == topic), "{}: no {topic}", protocol.name);
         }
 
@@ -75,7 +80,7 @@ fn every_reference_recording_replays() {
         assert!(bus.not_on_bus.is_empty(), "{}: {:?}", protocol.name, bus.not_on_bus);
         assert_eq!(*log.lock().unwrap(), count_per_topic(&source), "{}: published per topic", protocol.name);
     }
-    // A few MiB in all: six protocols of 0.1 s, 0.6–2.3 MB each (both cameras' frames are most
-    // of it), 10.2 MB with the Falcon N = 6800 one.
+    // A few MiB in all: nine protocols of 0.1 s, 0.03–2.3 MB each (both cameras' frames are most
+    // of it), 11.0 MB with the Falcon N = 6800 one.
     assert!(total_bytes < 12 << 20, "reference recordings take {total_bytes} bytes");
 }

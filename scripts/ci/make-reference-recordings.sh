@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates recordings/reference/<protocol>.mcap: one short run (UNTIL_S of simulated time,
 # default 0.1 s, fast fidelity, the protocol's seed) of each shipped protocol
-# (recordings/protocols/*.toml), small enough for the repository. The runs are deterministic, so
+# (recordings/protocols/*.toml and operations/*.toml), small enough for the repository. The runs are deterministic, so
 # regenerating with the same code gives the same files byte for byte. The checks of a protocol
 # are evaluated on the short run and usually fail (their windows lie beyond it): a run that exits
 # 1 is kept, any other failure stops the script. The JSON reports (wall-clock figures) are not kept.
@@ -16,7 +16,7 @@ mkdir -p "$out"
 cargo build --quiet -p sim_node --bin sim_node
 target_dir="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')"
 sim_node="$target_dir/debug/sim_node"
-for protocol in recordings/protocols/*.toml; do
+for protocol in recordings/protocols/*.toml recordings/protocols/operations/*.toml; do
     name="$(basename "$protocol" .toml)"
     echo "== $name (until $until_s s)"
     set +e

@@ -22,7 +22,7 @@ fn every_shipped_protocol_matches_its_reference_recording() {
     std::fs::create_dir_all(&out).unwrap();
     let mut failures = Vec::new();
     for p in PROTOCOLS {
-        let protocol = recordings::protocols_dir().join(format!("{}.toml", p.name));
+        let protocol = recordings::protocols_dir().join(p.path);
         let run = Command::new(env!("CARGO_BIN_EXE_sim_node"))
             .arg("run")
             .arg(&protocol)

@@ -70,6 +70,17 @@ fn reference_recordings_replay_into_verified_rrd_files() {
         replay::replay(&path, &bytes, &options, &mut [&mut logger]).unwrap();
         let logged = logger.logged.clone();
         drop(logger); // closes the file
+        if name == "parabolic-flight-31" {
+            // The 31-parabola flight records no grains and no cameras (a rehearsal of the
+            // timeline at 10 Hz): its file still verifies, with the protocol's log.
+            assert!(!logged.contains_key("/spacegrains/cell/grains"), "{name}: {logged:?}");
+            let printed = verify_and_print(&rrd);
+            assert!(
+                printed.contains("/log/protocol"),
+                "{name}: /log/protocol not in `rerun rrd print -v`:\n{printed}"
+            );
+            continue;
+        }
         assert!(logged.contains_key("/spacegrains/cell/grains"), "{name}: {logged:?}");
         let printed = verify_and_print(&rrd);
         for entity in EXPECTED {

@@ -185,13 +185,6 @@ fn bridge_record_hears_what_the_twin_records() {
     assert!(missing * 100 <= total, "{missing} of {total} messages missing:\n{got:?}\n{twin:?}");
 }
 
-/// The twin's resident memory (bytes), from /proc.
-fn rss_bytes(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kib| kib * 1024)
-}
-
 /// Issue 20: a reliable reader that stops acknowledging (a Cyclone DDS process, SIGSTOPped
 /// once it has a frame of each camera) made each reliable writer keep every unacknowledged
 /// sample, up to RustDDS's 8192 a writer: a camera's 8192 frames of 131 kB are 1 GB. The
@@ -231,21 +224,9 @@ fn a_stalled_reliable_reader_costs_the_twin_bounded_memory() {
     assert!(Command::new("kill").args(["-STOP", &reader_pid]).status().unwrap().success());
     let pid = sim.id();
     let before = rss_bytes(pid).expect("the twin's VmRSS");
-    let done = std::sync::Arc::new(AtomicBool::new(false));
-    let sampler = {
-        let done = done.clone();
-        std::thread::spawn(move || {
-            let mut peak = 0;
-            while !done.load(Ordering::SeqCst) {
-                peak = peak.max(rss_bytes(pid).unwrap_or(0));
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            peak
-        })
-    };
+    let peak_rss = PeakRss::start(pid);
     let sim_status = wait_timeout(&mut sim, Duration::from_secs(240), "sim_node run --ros2");
-    done.store(true, Ordering::SeqCst);
-    let peak = sampler.join().unwrap();
+    let peak = peak_rss.stop();
     let _ = Command::new("kill").args(["-KILL", &reader_pid]).status();
     let _ = reader.wait();
     assert!(sim_status.success(), "sim_node: {sim_status:?}");

@@ -233,13 +233,6 @@ fn record_over_zenoh(proto: &Path, stem: &str) {
     assert!(missing * 100 <= total, "{stem}: {missing} of {total} messages missing:\n{got:?}\n{twin:?}");
 }
 
-/// The twin's resident memory (bytes), from /proc.
-fn rss_bytes(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kib| kib * 1024)
-}
-
 /// Issue 20: 1200 payloads of 512 KiB (600 MB) on the command key from eclipse-zenoh once took
 /// the twin from 111 to 650 MB. Now no command is that large: each is discarded and counted
 /// before it is queued, the queue is bounded in bytes, the twin's resident memory stays within
@@ -262,26 +255,14 @@ fn a_byte_flood_on_the_command_key_leaves_memory_flat() {
     let pid = sim.id();
     std::thread::sleep(Duration::from_secs(4));
     let before = rss_bytes(pid).expect("the twin's VmRSS");
-    let done = std::sync::Arc::new(AtomicBool::new(false));
-    let sampler = {
-        let done = done.clone();
-        std::thread::spawn(move || {
-            let mut peak = 0;
-            while !done.load(Ordering::SeqCst) {
-                peak = peak.max(rss_bytes(pid).unwrap_or(0));
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            peak
-        })
-    };
+    let peak_rss = PeakRss::start(pid);
     let py = Command::new(&python)
         .arg(testkit::oracle("zenoh_twin.py"))
         .args(["--endpoint", "tcp/127.0.0.1:7448", "--timeout-s", "60", "--no-service"])
         .args(["--byte-flood", "1200", "--byte-flood-kib", "512"])
         .output()
         .unwrap();
-    done.store(true, Ordering::SeqCst);
-    let peak = sampler.join().unwrap();
+    let peak = peak_rss.stop();
     let py_out = String::from_utf8_lossy(&py.stdout);
     let py_err = String::from_utf8_lossy(&py.stderr);
     let sim_status = wait_timeout(&mut sim, Duration::from_secs(120), "sim_node run --zenoh");
